@@ -15,7 +15,14 @@ it no longer loads ``gymnasium.envs`` entry-point plugins, and the only remainin
 
 from __future__ import annotations
 
+import os
+
 __version__ = "0.1.0"
+
+# Headless machines have no X display: default MuJoCo's offscreen rendering to EGL (Mesa works on CPU).
+# This must happen before mujoco is first imported; an explicit MUJOCO_GL always wins.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 from impedance_gym.registration import ENV_IDS, register_envs
 

@@ -1,0 +1,387 @@
+"""InteractionEnv: the Gymnasium env every task shares (action modes, substep loop, metrics, safety).
+
+Data flows one way: action -> goal update (x_d) -> ``frame_skip`` physics steps of
+[measure state -> impedance law -> torque saturation -> mj_step] -> observation, reward, info.
+A task (``impedance_gym.tasks``) supplies the scene file, its own kwargs, observation part,
+success test and reward; it never touches the controller.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from impedance_gym import se3
+from impedance_gym.controller import BACKENDS, ORIENTATION_MODES, ImpedanceController, ImpedanceGains
+from impedance_gym.robot import READY_QPOS, ArmIndices, asset_path
+from impedance_gym.sensing import MeasuredState, WristForceTorqueSensor
+
+ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
+REWARD_TYPES = ("dense", "sparse")
+MAX_GOAL_STEP = 0.01  # m per env step at |action| = 1 (goal_delta)
+MAX_GOAL_ROTATION_STEP = 0.05  # rad per env step at |action| = 1
+MAX_GOAL_OFFSET = 0.10  # m: x_d is kept within this distance of the hand
+MAX_GOAL_ANGLE = 0.5  # rad: and within this angle of the hand's orientation
+STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
+# Layout of the observation part every task shares; tasks append theirs (see each task's docstring).
+OBS = {
+    "qpos": slice(0, 7),
+    "qvel": slice(7, 14),
+    "hand_pos": slice(14, 17),
+    "hand_quat": slice(17, 21),
+    "hand_linvel": slice(21, 24),
+    "hand_angvel": slice(24, 27),
+    "goal_rel_pos": slice(27, 30),
+    "goal_rel_rot": slice(30, 33),
+    "wrench": slice(33, 39),
+}
+N_COMMON_OBS = 39
+WARNING_INDICES = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
+
+
+# -- kwarg validation, shared by every task --------------------------------------------------------
+def check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+    return value
+
+
+def check_nonnegative(name: str, value: Any, *, positive: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        bound = "> 0" if positive else ">= 0"
+        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+    return v
+
+
+def check_range(name: str, value: Any, *, positive: bool = False) -> tuple[float, float]:
+    """A float, or a (low, high) pair sampled uniformly per reset; returned as (low, high)."""
+    if np.ndim(value) == 0:
+        v = check_nonnegative(name, value, positive=positive)
+        return v, v
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
+    low = check_nonnegative(f"{name}[0] (low)", value[0], positive=positive)
+    high = check_nonnegative(f"{name}[1] (high)", value[1], positive=positive)
+    if low > high:
+        raise ValueError(f"{name} must satisfy low <= high, got {value!r}")
+    return low, high
+
+
+def check_vector(name: str, value: Any, size: int) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    if v.shape != (size,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+        raise ValueError(f"{name} must be {size} finite non-negative numbers, got {value!r}")
+    return v
+
+
+class InteractionEnv(gym.Env):
+    """Shared machinery; concrete tasks subclass it (see :class:`impedance_gym.tasks.button.ButtonPressEnv`)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    scene_file: str = ""
+    task_obs_size: int = 0
+
+    def __init__(
+        self,
+        *,
+        action_mode: str = "goal_delta",
+        reward_type: str = "dense",
+        ft_noise_std: float = 0.0,
+        joint_noise_std: float = 0.0,
+        orientation_error: str = "quaternion",
+        controller_backend: str | None = None,
+        frame_skip: int = 20,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 360,
+        camera: str = "overview",
+    ) -> None:
+        self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
+        self.reward_type = check_choice("reward_type", reward_type, REWARD_TYPES)
+        self.ft_noise_std = check_nonnegative("ft_noise_std", ft_noise_std)
+        self.joint_noise_std = check_nonnegative("joint_noise_std", joint_noise_std)
+        check_choice("orientation_error", orientation_error, ORIENTATION_MODES)
+        if controller_backend is not None:
+            check_choice("controller_backend", controller_backend, BACKENDS)
+        if not isinstance(frame_skip, (int, np.integer)) or frame_skip < 1:
+            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        if render_mode is not None:
+            check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
+        self.frame_skip = int(frame_skip)
+        self.render_mode = render_mode
+        self._render_size = (int(height), int(width))
+        self._camera = camera
+        self._renderer: mujoco.Renderer | None = None
+
+        self.model = mujoco.MjModel.from_xml_path(str(asset_path(self.scene_file)))
+        self.data = mujoco.MjData(self.model)
+        self.arm = ArmIndices.from_model(self.model)
+        self.base_gains = ImpedanceGains()
+        self.controller = ImpedanceController(
+            self.model, self.arm, self.base_gains, orientation=orientation_error, backend=controller_backend
+        )
+        self.sensor = WristForceTorqueSensor(self.model, self.arm)
+        self.ready_rotation = self._ready_hand_rotation()
+        self.measured = MeasuredState(self.model, self.arm)
+        self.dt = self.model.opt.timestep * self.frame_skip
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+
+        self.goal_pos = np.zeros(3)
+        self.goal_mat = np.eye(3).reshape(9)
+        self.wrench = np.zeros(6)  # last measured h_e (noise-free part)
+        self._measured_wrench = np.zeros(6)
+        self._last_obs: np.ndarray | None = None
+        self._kp_scale = np.ones(6)
+
+        self.action_space = self._make_action_space()
+        n_obs = N_COMMON_OBS + self.task_obs_size
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
+
+    def _ready_hand_rotation(self) -> np.ndarray:
+        scratch = mujoco.MjData(self.model)
+        scratch.qpos[self.arm.qpos] = READY_QPOS
+        mujoco.mj_kinematics(self.model, scratch)
+        return scratch.site_xmat[self.arm.ee_site].reshape(3, 3).copy()
+
+    # -- spaces -----------------------------------------------------------------------------------
+    def _make_action_space(self) -> spaces.Box:
+        if self.action_mode == "goal_delta":
+            return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        if self.action_mode == "variable_impedance":
+            return spaces.Box(-1.0, 1.0, shape=(12,), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)  # goal_absolute, normalised (see task box)
+
+    # -- task interface (overridden by tasks) -----------------------------------------------------
+    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame box for goal_absolute positions (also bounds x_d in goal_delta)."""
+        raise NotImplementedError
+
+    def nominal_goal_rotation(self) -> np.ndarray:
+        """Reference orientation for goal_absolute rotation vectors (3x3)."""
+        raise NotImplementedError
+
+    def task_reset(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def task_observation(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def task_update(self) -> None:
+        """Called after every physics step (track task state such as maximum travel)."""
+
+    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+        """(reward, reward terms, task info) after an env step; info must hold 'is_success'."""
+        raise NotImplementedError
+
+    # -- Gymnasium API ----------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        task_info = self.task_reset()
+        d.qpos[self.arm.qpos] = READY_QPOS + self.np_random.uniform(-0.02, 0.02, size=7)
+        mujoco.mj_forward(m, d)
+        site = self.arm.ee_site
+        self.goal_pos[:] = d.site_xpos[site]
+        self.goal_mat[:] = d.site_xmat[site]
+        self._kp_scale[:] = 1.0
+        self.controller.gains = self.base_gains
+        self.sensor.measure(d, self.wrench)
+        self._measured_wrench[:] = self.wrench
+        self.peak_force = 0.0
+        self.max_torque_ratio = 0.0
+        self.max_torque_ratio_step = 0.0
+        self.torque_saturated = False
+        self.unstable = False
+        obs = self._observation()
+        self._last_obs = obs
+        return obs, self._info(task_info, step_ratio=0.0, saturated=False)
+
+    def step(self, action):
+        if self.unstable:
+            raise RuntimeError("the episode ended with unstable physics; call reset()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite (no NaN/Inf), got {action}")
+        # finite actions outside the box are clipped to it (documented)
+        action = np.minimum(np.maximum(action, self.action_space.low), self.action_space.high)
+        self._apply_action(action)
+        step_ratio, saturated = self._simulate()
+        if self.unstable:
+            info = self._info({}, step_ratio=step_ratio, saturated=saturated)
+            info["unstable"] = True
+            info["is_success"] = False
+            return self._last_obs.copy(), 0.0, False, True, info
+        obs = self._observation()
+        self._last_obs = obs
+        reward, terms, task_info = self.task_evaluate()
+        if self.reward_type == "sparse":
+            reward = float(task_info["is_success"])
+        info = self._info(task_info, step_ratio=step_ratio, saturated=saturated)
+        info.update({f"reward_{k}": v for k, v in terms.items()})
+        return obs, float(reward), bool(task_info["is_success"]), False, info
+
+    # -- goal update ------------------------------------------------------------------------------
+    def _apply_action(self, action: np.ndarray) -> None:
+        if self.action_mode == "goal_absolute":
+            low, high = self.task_box()
+            pos = low + 0.5 * (action[:3] + 1.0) * (high - low)
+            rot = se3.so3_exp(MAX_GOAL_ANGLE * action[3:]) @ self.nominal_goal_rotation()
+        else:
+            pos = self.goal_pos + MAX_GOAL_STEP * action[:3]
+            rot = se3.so3_exp(MAX_GOAL_ROTATION_STEP * action[3:6]) @ self.goal_mat.reshape(3, 3)
+            if self.action_mode == "variable_impedance":
+                lo, hi = STIFFNESS_SCALE_RANGE
+                self._kp_scale[:] = np.exp(np.log(lo) + (action[6:] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
+                self.controller.gains = self.base_gains.scaled_stiffness(self._kp_scale)
+        self.set_goal(pos, rot)
+
+    def set_goal(self, pos: np.ndarray, rot: np.ndarray) -> None:
+        """Set x_d, kept inside the task box and within MAX_GOAL_OFFSET / MAX_GOAL_ANGLE of the hand."""
+        d, site = self.data, self.arm.ee_site
+        low, high = self.task_box()
+        hand_pos = d.site_xpos[site]
+        offset = np.asarray(pos, dtype=float) - hand_pos
+        dist = float(np.linalg.norm(offset))
+        if dist > MAX_GOAL_OFFSET:
+            offset *= MAX_GOAL_OFFSET / dist
+        self.goal_pos[:] = np.minimum(np.maximum(hand_pos + offset, low), high)
+        hand_rot = d.site_xmat[site].reshape(3, 3)
+        rel = se3.so3_log(np.asarray(rot) @ hand_rot.T)
+        angle = float(np.linalg.norm(rel))
+        if angle > MAX_GOAL_ANGLE:
+            rel *= MAX_GOAL_ANGLE / angle
+        self.goal_mat[:] = (se3.so3_exp(rel) @ hand_rot).reshape(9)
+
+    # -- the substep loop (hot path) --------------------------------------------------------------
+    def _simulate(self) -> tuple[float, bool]:
+        m, d = self.model, self.data
+        ctrl = self.controller
+        act = self.arm.actuator
+        n = self.frame_skip
+        ft_noise = self.np_random.normal(0.0, self.ft_noise_std, size=(n, 6)) if self.ft_noise_std else None
+        if self.joint_noise_std:
+            q_noise = self.np_random.normal(0.0, self.joint_noise_std, size=(n, 2, 7))
+        step_ratio = 0.0
+        saturated = False
+        wrench, measured_wrench = self.wrench, self._measured_wrench
+        for i in range(n):
+            mujoco.mj_step1(m, d)
+            if ft_noise is not None:
+                np.add(wrench, ft_noise[i], out=measured_wrench)
+            else:
+                measured_wrench[:] = wrench
+            source = d if not self.joint_noise_std else self.measured.update(d, q_noise[i, 0], q_noise[i, 1])
+            d.ctrl[act] = ctrl.torque(source, self.goal_pos, self.goal_mat, measured_wrench)
+            mujoco.mj_step2(m, d)
+            self.sensor.measure(d, wrench)
+            r = ctrl.max_torque_ratio
+            if r > step_ratio:
+                step_ratio = r
+            if r > 1.0:
+                saturated = True
+            self.task_update()
+            force = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
+            if force > self.peak_force:
+                self.peak_force = force
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or any(
+            d.warning[w].number for w in WARNING_INDICES
+        ):
+            self.unstable = True
+        self.max_torque_ratio_step = step_ratio
+        self.max_torque_ratio = max(self.max_torque_ratio, step_ratio)
+        self.torque_saturated = self.torque_saturated or saturated
+        return step_ratio, saturated
+
+    # -- observation and info ---------------------------------------------------------------------
+    def _observation(self) -> np.ndarray:
+        """Measured state; see the task class docstring for the element-by-element layout."""
+        d, site = self.data, self.arm.ee_site
+        if self.joint_noise_std:
+            noise = self.np_random.normal(0.0, self.joint_noise_std, size=(2, 7))
+            src = self.measured.update(d, noise[0], noise[1])
+        else:
+            src = d
+            # after mj_step2 the kinematics lag the integrated state by one step: refresh them
+            mujoco.mj_kinematics(self.model, d)
+            mujoco.mj_comPos(self.model, d)
+            mujoco.mj_comVel(self.model, d)
+        hand_pos = src.site_xpos[site].copy()
+        hand_rot = src.site_xmat[site].reshape(3, 3).copy()
+        twist = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, src, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
+        goal_rel_pos = hand_rot.T @ (self.goal_pos - hand_pos)
+        goal_rel_rot = se3.so3_log(hand_rot.T @ self.goal_mat.reshape(3, 3))
+        obs = np.concatenate([
+            src.qpos[self.arm.qpos], src.qvel[self.arm.dof],
+            hand_pos, se3.quat_from_matrix(hand_rot),
+            twist[3:], twist[:3],
+            goal_rel_pos, goal_rel_rot,
+            self._measured_wrench,
+            self.task_observation_from(hand_pos, hand_rot),
+        ])  # fmt: skip
+        return obs
+
+    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def hand_pose(self) -> np.ndarray:
+        d, site = self.data, self.arm.ee_site
+        return se3.make_transform(d.site_xmat[site].reshape(3, 3), d.site_xpos[site])
+
+    def goal_pose(self) -> np.ndarray:
+        return se3.make_transform(self.goal_mat.reshape(3, 3), self.goal_pos)
+
+    def _info(self, task_info: dict[str, Any], *, step_ratio: float, saturated: bool) -> dict[str, Any]:
+        info = {
+            "ee_wrench": self._measured_wrench.copy(),
+            "peak_force": float(self.peak_force),
+            "max_torque_ratio": float(step_ratio),
+            "episode_max_torque_ratio": float(self.max_torque_ratio),
+            "torque_saturated": bool(saturated),
+            "goal_pose": self.goal_pose(),
+            "ee_pose": self.hand_pose(),
+            "joint_torque": self.data.ctrl[self.arm.actuator].copy(),
+            "stiffness_scale": self._kp_scale.copy(),
+            "unstable": bool(self.unstable),
+            "time": float(self.data.time),
+        }
+        info.update(task_info)
+        return info
+
+    # -- rendering --------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            h, w = self._render_size
+            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._renderer.update_scene(self.data, camera=self._camera)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # GL contexts do not pickle; a copy makes its own on first render()
+        return state

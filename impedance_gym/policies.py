@@ -1,0 +1,169 @@
+"""Scripted reference policies: the thesis's stationary goal and moving goal (chapter 4).
+
+They read only the observation (the button's pose and axis, the measured arm state and wrench) and,
+for the torque-limit check, ``info["max_torque_ratio"]`` -- the robot's own commanded torques. They
+never see the button's stiffness. Each policy outputs actions for ``goal_delta`` (default),
+``variable_impedance`` (with K_P left unscaled) or ``goal_absolute``.
+
+``moving-goal`` (thesis §4.3.1):
+1. pre-press: x_d 2 cm above the cap on the button axis, hand z along the axis; go on once the
+   hand is there (2 mm) and slow (1 cm/s);
+2. press: ``x_dp = x_ep + lambda * omega_b`` (eq. 4.1) with x_ep the hand's point on the button
+   axis; lambda starts at 5 mm and is raised by 3 mm each time the hand has come to rest (slower
+   than 1 cm/s for 6 consecutive steps since the last raise), unless the torque limits are near
+   (max |tau_i|/limit_i > 0.95: then it gives up, phase 3). The end of travel is sensed as a jump in
+   the stiffness the hand meets: after a raise the hand, pushing with more than 0.2 N, came to rest
+   less than 5 % of the raise further on (with x_d = x_ep + lambda omega_b the push is K_P lambda, so
+   a spring k lets the hand advance K_P/k of the raise: the environment is then stiffer than
+   20 K_P = 3,000 N/m); or the force passed 40 N;
+3. retract: x_d back to the pre-press pose (the initial x_d).
+
+``stationary-goal`` (thesis §5.2.1, trial 1): x_d is placed once at the end of the button
+(cap top + nominal 5 mm travel along the axis) and left there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impedance_gym import se3
+from impedance_gym.env import MAX_GOAL_ROTATION_STEP, MAX_GOAL_STEP, OBS
+from impedance_gym.tasks.button import BUTTON_OBS, TASK_BOX
+
+POLICY_NAMES = ("moving-goal", "stationary-goal")
+NOMINAL_TRAVEL = 0.005  # m: what a user "knows" of the button's depth (thesis: 5 mm)
+
+
+class ButtonObservation:
+    """World-frame quantities a policy needs, read from a ButtonPress observation."""
+
+    def __init__(self, obs: np.ndarray) -> None:
+        self.hand_pos = obs[OBS["hand_pos"]]
+        self.hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
+        self.hand_vel = obs[OBS["hand_linvel"]]
+        self.goal_pos = self.hand_pos + self.hand_rot @ obs[OBS["goal_rel_pos"]]
+        self.goal_rot = self.hand_rot @ se3.so3_exp(obs[OBS["goal_rel_rot"]])
+        self.force = obs[OBS["wrench"]][:3]
+        self.button_top = self.hand_pos + self.hand_rot @ obs[BUTTON_OBS["button_rel_pos"]]
+        self.axis = self.hand_rot @ obs[BUTTON_OBS["button_rel_axis"]]
+
+    def pressing_rotation(self) -> np.ndarray:
+        """The hand's current orientation turned the least so that its z axis lies along the button axis."""
+        z = self.hand_rot[:, 2]
+        cross = np.cross(z, self.axis)
+        angle = float(np.arctan2(np.linalg.norm(cross), z @ self.axis))
+        if angle < 1e-9:
+            return self.hand_rot
+        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
+
+
+class ScriptedPolicy:
+    """Base: turns a target goal pose into an action of the env's action mode."""
+
+    name = ""
+
+    def __init__(self, action_mode: str = "goal_delta") -> None:
+        self.action_mode = action_mode
+        self.phase = 0
+
+    def reset(self) -> None:
+        self.phase = 0
+
+    goal_speed = 0.004  # m per env step (0.2 m/s): how fast the scripts move x_d towards a target
+
+    def action_towards(self, ob: ButtonObservation, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        step = pos - ob.goal_pos
+        dist = float(np.linalg.norm(step))
+        if dist > self.goal_speed:
+            step *= self.goal_speed / dist
+        if self.action_mode == "goal_absolute":
+            # the env's nominal orientation already has the hand z along the button axis
+            low, high = TASK_BOX
+            normalised = 2.0 * (ob.goal_pos + step - low) / (high - low) - 1.0
+            return np.concatenate([np.clip(normalised, -1.0, 1.0), np.zeros(3)]).astype(np.float32)
+        dpos = step / MAX_GOAL_STEP
+        drot = se3.so3_log(rot @ ob.goal_rot.T) / MAX_GOAL_ROTATION_STEP
+        # keep the direction: scale each part as a whole into the unit box
+        dpos /= max(1.0, float(np.abs(dpos).max()))
+        drot /= max(1.0, float(np.abs(drot).max()))
+        action = np.concatenate([dpos, drot])
+        if self.action_mode == "variable_impedance":
+            action = np.concatenate([action, np.zeros(6)])  # scale 4**0 = 1: the fixed K_P
+        return action.astype(np.float32)
+
+    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        raise NotImplementedError
+
+
+class StationaryGoalPolicy(ScriptedPolicy):
+    name = "stationary-goal"
+
+    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        ob = ButtonObservation(obs)
+        if self.phase == 0:
+            self.target = ob.button_top + NOMINAL_TRAVEL * ob.axis
+            self.rot = ob.pressing_rotation()
+            self.phase = 2
+        return self.action_towards(ob, self.target, self.rot)
+
+
+class MovingGoalPolicy(ScriptedPolicy):
+    name = "moving-goal"
+    approach_offset = 0.02  # m above the cap
+    lambda_start = 0.005  # m
+    lambda_step = 0.003  # m per raise
+    settle_steps = 6  # consecutive slow env steps (after the last raise) for the hand to count as at rest
+    slow_speed = 0.01  # m/s
+    stall_ratio = 0.05  # advance / raise below which the end of travel is sensed
+    contact_force = 0.2  # N
+    force_limit = 40.0  # N
+    torque_ratio_limit = 0.95
+
+    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        ob = ButtonObservation(obs)
+        if self.phase == 0:
+            self.rot = ob.pressing_rotation()
+            self.pre_press = ob.button_top - self.approach_offset * ob.axis
+            self.lam = self.lambda_start
+            self.rest_advance: float | None = None  # hand advance s at rest before the last raise
+            self.slow_steps = 0
+            self.phase = 1
+        speed = float(np.linalg.norm(ob.hand_vel))
+        if self.phase == 1:
+            near = np.linalg.norm(ob.hand_pos - self.pre_press) < 0.002
+            if near and speed < self.slow_speed:
+                self.phase = 2
+            else:
+                return self.action_towards(ob, self.pre_press, self.rot)
+        if self.phase == 2:
+            # hand position along the axis, measured from the cap top; force the hand exerts along the axis
+            s = float((ob.hand_pos - ob.button_top) @ ob.axis)
+            f = float(ob.force @ ob.axis)
+            ratio = float(info.get("max_torque_ratio", 0.0)) if info else 0.0
+            self.slow_steps = self.slow_steps + 1 if speed < self.slow_speed else 0
+            at_rest = self.slow_steps >= self.settle_steps
+            if f > self.force_limit:
+                self.phase = 3
+            elif at_rest:
+                advance = None if self.rest_advance is None else s - self.rest_advance
+                if advance is not None and f > self.contact_force and advance < self.stall_ratio * self.lambda_step:
+                    self.phase = 3  # the end of travel: the hand no longer yields to a raise of lambda
+                elif ratio < self.torque_ratio_limit:
+                    self.rest_advance = s
+                    self.lam += self.lambda_step
+                    self.slow_steps = 0
+                else:
+                    self.phase = 3  # at the torque limits: give up and let go
+            if self.phase == 2:
+                on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
+                return self.action_towards(ob, on_axis + self.lam * ob.axis, self.rot)
+        return self.action_towards(ob, self.pre_press, self.rot)
+
+
+def make_policy(name: str, action_mode: str = "goal_delta") -> ScriptedPolicy:
+    policies = {p.name: p for p in (MovingGoalPolicy, StationaryGoalPolicy)}
+    if name not in policies:
+        raise ValueError(f"policy must be one of {POLICY_NAMES}, got {name!r}")
+    policy = policies[name](action_mode)
+    policy.reset()
+    return policy

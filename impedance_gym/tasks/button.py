@@ -1,0 +1,218 @@
+"""ButtonPress-v0: push a spring-loaded button to the end of its travel, then let it go."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from impedance_gym import se3
+from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.rewards import tolerance
+
+BUTTON_NOMINAL_POS = np.array([0.62, 0.0, 0.70])  # world position of the button mount (desk top)
+TASK_BOX = (np.array([0.40, -0.30, 0.60]), np.array([0.85, 0.30, 1.05]))  # goal positions, world (m)
+CAP_PROTRUSION = 0.003  # m the cap still stands out of its housing when fully pressed
+PRESSED_FRACTION = 0.95  # pressed: travel >= 95 % of the full travel
+RELEASED_FRACTION = 0.20  # released: travel back below 20 % of the full travel after a press
+
+
+# task part of the observation, after the shared part (impedance_gym.env.OBS)
+BUTTON_OBS = {"button_rel_pos": slice(39, 42), "button_rel_axis": slice(42, 45), "button_travel": 45}
+
+
+class ButtonPressEnv(InteractionEnv):
+    """Push a spring-loaded push button with a Baxter arm under fixed-stiffness impedance control.
+
+    ## Description
+    A 7-DOF Baxter arm (torque-controlled, peak torques 50/15 N m) stands in front of a desk with a
+    push button (thesis §4.3.1, §5.2.1: 1 cm diameter, 5 mm travel, 200 N/m). Every physics step
+    (1 ms) applies the task-space impedance law with K_P = 150, K_D = 22.5, M_d = 1 on all six axes
+    (:mod:`impedance_gym.controller`). The policy never changes the stiffness (except in the
+    ``variable_impedance`` comparison mode): it moves the desired pose x_d. The button's stiffness is
+    hidden from the observation and reported in ``info["env_stiffness"]``.
+
+    ## Action Space
+    * ``goal_delta`` (default): ``Box(-1, 1, (6,))``. ``a[:3] * 0.01`` m is added to the goal position,
+      ``a[3:] * 0.05`` rad is a world-frame rotation vector applied to the goal orientation.
+    * ``goal_absolute``: ``Box(-1, 1, (6,))``: ``a[:3]`` maps linearly onto the goal position in the task
+      box ``x in [0.40, 0.85], y in [-0.30, 0.30], z in [0.60, 1.05]`` (m, world) and ``0.5 a[3:]`` is a
+      rotation vector (rad) applied to the nominal pressing orientation (hand z along the button axis).
+    * ``variable_impedance``: ``Box(-1, 1, (12,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:]`` scales
+      K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
+    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (46,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):
+
+    | index | content | unit / frame |
+    |---|---|---|
+    | 0-6 | joint positions s0, s1, e0, e1, w0, w1, w2 | rad |
+    | 7-13 | joint velocities | rad/s |
+    | 14-16 | hand (probe tip) position | m, world |
+    | 17-20 | hand orientation quaternion (w, x, y, z) | world |
+    | 21-23 | hand linear velocity | m/s, world |
+    | 24-26 | hand angular velocity | rad/s, world |
+    | 27-29 | x_d position relative to the hand | m, hand frame |
+    | 30-32 | x_d orientation relative to the hand (rotation vector) | rad, hand frame |
+    | 33-38 | measured wrench h_e (force, moment about the probe tip) the hand exerts | N, N m, world |
+    | 39-41 | button cap top (at rest) relative to the hand | m, hand frame |
+    | 42-44 | button axis (press direction) | unit vector, hand frame |
+    | 45 | button travel so far | m |
+
+    ## Rewards
+    ``dense`` (default): ``reach + 2 press + 2 pressed + 10 success - ctrl`` with
+    ``reach = tolerance(|tip - cap top|, (0, 3 mm), margin 0.1 m)``, ``press`` = travel / full travel,
+    ``pressed`` = 1 once the button has been pressed, ``success`` = 1 on the success step and
+    ``ctrl = max(0, max_torque_ratio - 0.8)``; each term is in ``info["reward_<term>"]``.
+    ``sparse``: 1 on the success step, else 0.
+
+    ## Success (``info["is_success"]``)
+    ``info["pressed"]`` latches once the button's travel has reached 95 % of its full travel (checked
+    every physics step). Success is the first step after that at which the travel is back below 20 %
+    of the full travel (the hand has let the button go). The episode terminates on success.
+
+    ## Starting State
+    Arm at a ready posture (hand 0.17 m above the desk, pointing down) plus U(-0.02, 0.02) rad per joint,
+    at rest; x_d = the hand's pose. Button stiffness and pose sampled from the kwargs.
+
+    ## Episode End
+    Terminated on success; truncated after 300 steps (6 s at 50 Hz, the registered
+    ``max_episode_steps``), or at once if the physics becomes unstable (NaN/Inf or a MuJoCo
+    bad-qacc warning), then with ``info["unstable"] = True`` and the last finite observation.
+
+    ## Arguments
+    | kwarg | default | meaning |
+    |---|---|---|
+    | ``stiffness`` | 200.0 | button spring, N/m; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``damping`` | 0.5 | button damping, N s/m |
+    | ``travel`` | 0.005 | full travel, m (0 < travel <= 0.02) |
+    | ``button_pos_range`` | (0.03, 0.03, 0.0) | half-widths (m) of the uniform offset of the button |
+    | ``button_tilt_range`` | 0.0 | max tilt (rad, <= 0.5) of the button axis from vertical |
+    | ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |
+    | ``reward_type`` | "dense" | "dense" or "sparse" |
+    | ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |
+    | ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |
+    | ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |
+    | ``controller_backend`` | None | "numba" (default if installed) or "numpy" |
+    | ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |
+    | ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    scene_file = "button_press.xml"
+    task_obs_size = 7
+
+    def __init__(
+        self,
+        stiffness: float | tuple[float, float] = 200.0,
+        damping: float = 0.5,
+        travel: float = 0.005,
+        button_pos_range: tuple[float, float, float] = (0.03, 0.03, 0.0),
+        button_tilt_range: float = 0.0,
+        **kwargs: Any,
+    ) -> None:
+        self.stiffness_range = check_range("stiffness", stiffness)
+        self.button_damping = check_nonnegative("damping", damping)
+        self.travel = check_nonnegative("travel", travel, positive=True)
+        if self.travel > 0.02:
+            raise ValueError(f"travel must be in (0, 0.02] m, got {travel!r}")
+        self.button_pos_range = check_vector("button_pos_range", button_pos_range, 3)
+        self.button_tilt_range = check_nonnegative("button_tilt_range", button_tilt_range)
+        if self.button_tilt_range > 0.5:
+            raise ValueError(f"button_tilt_range must be in [0, 0.5] rad, got {button_tilt_range!r}")
+        super().__init__(**kwargs)
+        m = self.model
+        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "button_slide")
+        self._qadr = int(m.jnt_qposadr[self._joint])
+        self._dof = int(m.jnt_dofadr[self._joint])
+        self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button_base")
+        self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
+        self.env_stiffness = self.stiffness_range[0]
+        self.button_pos = BUTTON_NOMINAL_POS.copy()
+        self.button_axis = np.array([0.0, 0.0, -1.0])  # press direction, world
+        self.max_travel = 0.0
+        self.pressed = False
+
+    # -- geometry the policy may know -------------------------------------------------------------
+    @property
+    def button_top(self) -> np.ndarray:
+        """World position of the cap's top face centre with the button at rest."""
+        return self.button_pos - (self.travel + CAP_PROTRUSION) * self.button_axis
+
+    @property
+    def button_travel(self) -> float:
+        return float(self.data.qpos[self._qadr])
+
+    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return TASK_BOX
+
+    def nominal_goal_rotation(self) -> np.ndarray:
+        """The ready hand orientation, turned the least so that its z axis lies along the button axis."""
+        z_ready = self.ready_rotation[:, 2]
+        axis = np.cross(z_ready, self.button_axis)
+        angle = float(np.arctan2(np.linalg.norm(axis), z_ready @ self.button_axis))
+        if angle < 1e-12:
+            return self.ready_rotation.copy()
+        return se3.so3_exp(axis / np.linalg.norm(axis) * angle) @ self.ready_rotation
+
+    # -- task hooks -------------------------------------------------------------------------------
+    def task_reset(self) -> dict[str, Any]:
+        m, rng = self.model, self.np_random
+        low, high = self.stiffness_range
+        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        m.jnt_stiffness[self._joint] = self.env_stiffness
+        m.dof_damping[self._dof] = self.button_damping
+        m.jnt_range[self._joint] = (0.0, self.travel)
+        m.body_pos[self._cap] = (0.0, 0.0, self.travel + CAP_PROTRUSION - 0.004)
+        self.button_pos = BUTTON_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.button_pos_range
+        tilt = rng.uniform(0.0, self.button_tilt_range) if self.button_tilt_range else 0.0
+        heading = rng.uniform(0.0, 2.0 * np.pi)
+        quat = se3.quat_from_axis_angle(np.array([np.cos(heading), np.sin(heading), 0.0]), tilt)
+        m.body_pos[self._base] = self.button_pos
+        m.body_quat[self._base] = quat
+        self.button_axis = -se3.quat_to_matrix(quat)[:, 2]
+        self.max_travel = 0.0
+        self.pressed = False
+        return {"env_stiffness": self.env_stiffness}
+
+    def task_update(self) -> None:
+        t = self.data.qpos[self._qadr]
+        if t > self.max_travel:
+            self.max_travel = t
+            if t >= PRESSED_FRACTION * self.travel:
+                self.pressed = True
+
+    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.task_obs_size)
+        obs[:3] = hand_rot.T @ (self.button_top - hand_pos)
+        obs[3:6] = hand_rot.T @ self.button_axis
+        obs[6] = self.button_travel
+        return obs
+
+    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+        travel = self.button_travel
+        success = self.pressed and travel <= RELEASED_FRACTION * self.travel
+        tip = self.data.site_xpos[self.arm.ee_site]
+        terms = {
+            "reach": tolerance(float(np.linalg.norm(tip - self.button_top)), (0.0, 0.003), 0.1),
+            "press": float(np.clip(travel / self.travel, 0.0, 1.0)),
+            "pressed": float(self.pressed),
+            "success": float(success),
+            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
+        }
+        reward = terms["reach"] + 2 * terms["press"] + 2 * terms["pressed"] + 10 * terms["success"] - terms["ctrl"]
+        info = {
+            "is_success": bool(success),
+            "pressed": bool(self.pressed),
+            "env_stiffness": self.env_stiffness,
+            "button_travel": travel,
+            "button_max_travel": float(self.max_travel),
+            "button_pos": self.button_pos.copy(),
+            "button_axis": self.button_axis.copy(),
+        }
+        return reward, terms, info

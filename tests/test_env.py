@@ -1,0 +1,242 @@
+"""ButtonPress-v0 as a Gymnasium env: registration, spaces, validation, determinism, ecosystem."""
+
+from __future__ import annotations
+
+import copy
+import os
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import impedance_gym
+from impedance_gym.env import MAX_GOAL_OFFSET, OBS
+from impedance_gym.tasks.button import BUTTON_OBS
+
+
+def make(**kwargs):
+    return gym.make("ButtonPress-v0", **kwargs)
+
+
+def test_registration_is_idempotent_and_silent():
+    assert "ButtonPress-v0" in gym.registry
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        impedance_gym.register_envs()
+        gym.register_envs(impedance_gym)
+    spec = gym.spec("ButtonPress-v0")
+    assert spec.max_episode_steps == 300
+
+
+def test_module_prefixed_id_works_in_a_fresh_interpreter(tmp_path):
+    code = "import gymnasium as gym; e = gym.make('impedance_gym:ButtonPress-v0'); e.reset(seed=0); print('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("ok")
+
+
+def test_exposes_model_data_and_frame_skip():
+    env = make()
+    u = env.unwrapped
+    assert isinstance(u.model, mujoco.MjModel) and isinstance(u.data, mujoco.MjData)
+    assert u.frame_skip == 20
+    assert u.dt == pytest.approx(0.02)
+    assert env.metadata["render_fps"] == 50
+
+
+@pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute", "variable_impedance"])
+def test_check_env_passes(action_mode):
+    env = make(action_mode=action_mode)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # measured quantities (noisy velocities, wrenches) have no hard bound: the Box is unbounded on purpose
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("noise", [{}, {"ft_noise_std": 0.05, "joint_noise_std": 1e-3}])
+def test_same_seed_same_trajectory_bit_for_bit(noise):
+    def rollout():
+        env = make(stiffness=(100.0, 800.0), **noise)
+        env.action_space.seed(123)
+        obs, info = env.reset(seed=7)
+        trace = [obs]
+        for _ in range(200):
+            obs, *_ = env.step(env.action_space.sample())
+            trace.append(obs)
+        return np.array(trace), info["env_stiffness"]
+
+    a, ka = rollout()
+    b, kb = rollout()
+    assert ka == kb
+    assert np.array_equal(a, b)
+    assert np.all(np.isfinite(a))
+
+
+def test_stiffness_range_is_sampled_per_reset_and_hidden_from_the_observation():
+    env = make(stiffness=(100.0, 800.0))
+    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
+    assert len(seen) == 5 and all(100.0 <= k <= 800.0 for k in seen)
+    obs_soft, _ = make(stiffness=100.0).reset(seed=3)
+    obs_stiff, _ = make(stiffness=800.0).reset(seed=3)
+    assert np.array_equal(obs_soft, obs_stiff)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"stiffness": -1.0}, "stiffness"),
+        ({"stiffness": float("nan")}, "stiffness"),
+        ({"stiffness": (800.0, 100.0)}, "low <= high"),
+        ({"stiffness": (1.0, 2.0, 3.0)}, "stiffness"),
+        ({"action_mode": "torque"}, "action_mode must be one of"),
+        ({"reward_type": "shaped"}, "reward_type must be one of"),
+        ({"travel": 0.0}, "travel"),
+        ({"travel": 0.5}, "travel"),
+        ({"damping": -0.1}, "damping"),
+        ({"ft_noise_std": -1.0}, "ft_noise_std"),
+        ({"joint_noise_std": float("inf")}, "joint_noise_std"),
+        ({"button_pos_range": (0.1, 0.1)}, "button_pos_range"),
+        ({"button_tilt_range": 1.0}, "button_tilt_range"),
+        ({"frame_skip": 0}, "frame_skip"),
+        ({"render_mode": "depth_array"}, "render_mode"),
+        ({"orientation_error": "rpy"}, "orientation_error"),
+    ],
+)
+def test_invalid_kwargs_raise_value_error_naming_the_kwarg(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(**kwargs)
+
+
+def test_unknown_kwarg_raises_type_error():
+    with pytest.raises(TypeError):
+        make(stifness=200.0)
+
+
+def test_non_finite_actions_raise_and_out_of_box_actions_are_clipped():
+    env = make()
+    env.reset(seed=0)
+    for bad in (np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0])):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(5))
+    a, b = make(), make()
+    a.reset(seed=1)
+    b.reset(seed=1)
+    big = np.array([5.0, -3.0, 2.0, 0.0, 0.0, 9.0])
+    oa, *_ = a.step(big)
+    ob, *_ = b.step(np.clip(big, -1, 1))
+    assert np.array_equal(oa, ob)
+
+
+def test_goal_delta_moves_the_goal_by_the_documented_step_and_bounds_it():
+    env = make()
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    g0 = u.goal_pos.copy()
+    env.step(np.array([1.0, 0, 0, 0, 0, 0]))
+    assert u.goal_pos - g0 == pytest.approx([0.01, 0.0, 0.0], abs=1e-12)
+    for _ in range(30):  # push the goal away much faster than the hand can follow
+        env.step(np.array([0, 1.0, 0, 0, 0, 0]))
+        assert np.linalg.norm(u.goal_pos - u.data.site_xpos[u.arm.ee_site]) <= MAX_GOAL_OFFSET + 1e-9
+
+
+def test_observation_layout_matches_the_state():
+    env = make()
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.3, 0.0, -0.2, 0.0, 0.0, 0.0]))
+    u = env.unwrapped
+    assert env.observation_space.shape == (46,)
+    np.testing.assert_allclose(obs[OBS["qpos"]], u.data.qpos[:7])
+    np.testing.assert_allclose(obs[OBS["hand_pos"]], u.data.site_xpos[u.arm.ee_site], atol=1e-12)
+    rot = u.data.site_xmat[u.arm.ee_site].reshape(3, 3)
+    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_pos"]], rot.T @ (u.button_top - obs[OBS["hand_pos"]]))
+    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_axis"]], rot.T @ u.button_axis)
+    np.testing.assert_allclose(obs[OBS["goal_rel_pos"]], rot.T @ (u.goal_pos - obs[OBS["hand_pos"]]), atol=1e-12)
+
+
+def test_info_keys():
+    env = make()
+    _, info = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(6))
+    for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated",
+                "goal_pose", "ee_pose", "is_success", "pressed", "unstable"):
+        assert key in info
+    assert info["ee_wrench"].shape == (6,)
+    assert info["goal_pose"].shape == (4, 4) and info["ee_pose"].shape == (4, 4)
+    assert "reward_reach" in info and "reward_press" in info
+
+
+def test_unstable_physics_truncates_with_flag_and_finite_observation():
+    env = make()
+    obs, _ = env.reset(seed=0)
+    env.unwrapped.data.qvel[:7] = np.nan  # MuJoCo flags bad qvel and resets the state
+    obs, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert truncated and not terminated and info["unstable"]
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(6))
+    env.reset(seed=1)
+    env.step(np.zeros(6))
+
+
+def test_sparse_reward():
+    env = make(reward_type="sparse")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(6))
+    assert reward == 0.0
+
+
+def test_pickle_and_deepcopy_continue_identically():
+    env = make(ft_noise_std=0.01)
+    env.reset(seed=4)
+    for _ in range(5):
+        env.step(np.full(6, 0.2))
+    clones = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    ref = [env.step(np.full(6, -0.3))[0] for _ in range(5)]
+    for clone in clones:
+        out = [clone.step(np.full(6, -0.3))[0] for _ in range(5)]
+        assert np.array_equal(np.array(ref), np.array(out))
+
+
+def test_async_vector_env_with_two_workers():
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ButtonPress-v0")] * 2)
+    try:
+        obs, infos = envs.reset(seed=[0, 1])
+        assert obs.shape == (2, 46)
+        for _ in range(3):
+            obs, rewards, terms, truncs, infos = envs.step(np.zeros((2, 6), dtype=np.float32))
+        assert np.all(np.isfinite(obs)) and rewards.shape == (2,)
+    finally:
+        envs.close()
+
+
+def _gl_available() -> str | None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
+        r.close()
+        return None
+    except Exception as exc:  # noqa: BLE001 - any GL failure means "no backend here"
+        return f"no headless GL backend (MUJOCO_GL={os.environ['MUJOCO_GL']}): {exc}"
+
+
+def test_render_rgb_array_shows_the_scene():
+    reason = _gl_available()
+    if reason:
+        pytest.skip(reason)
+    env = make(render_mode="rgb_array", width=160, height=120)
+    env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 10  # not blank
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
