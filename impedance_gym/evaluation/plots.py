@@ -1,0 +1,135 @@
+"""Figures in the style of the thesis's chapter 5: position, contact force and joint torques against time."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+PHASE_COLOURS = {2: ("tab:red", "press starts"), 3: ("tab:blue", "retract starts")}
+JOINT_NAMES = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
+
+
+def _phase_starts(trace: Mapping[str, np.ndarray]) -> dict[int, float]:
+    """Time of the first step of phases 2 and 3 (if the run reached them)."""
+    phase, t = np.asarray(trace["phase"]), np.asarray(trace["time"])
+    starts = {}
+    for p in PHASE_COLOURS:
+        hit = np.flatnonzero(phase == p)
+        if hit.size:
+            starts[p] = float(t[hit[0]])
+    return starts
+
+
+def thesis_figure(
+    traces: Mapping[str, Mapping[str, np.ndarray]],
+    path: str | Path,
+    title: str,
+    *,
+    dpi: int = 110,
+) -> Path:
+    """Save a grid figure (one column per labelled trace, from :func:`run_episode` with ``record=True``).
+
+    Rows: (1) position, (2) contact force ||f|| (N), (3) joint torques over their limits; dashed vertical
+    lines mark the start of phase 2 (red) and phase 3 (blue). Row 1 shows the hand and the goal x_d
+    along the task axis relative to a reference if the trace has ``axis_hand`` / ``axis_goal`` (m; an
+    optional ``axis_limit`` scalar, m, is drawn as a dotted line and ``button_travel`` as the cap's
+    position), else the position error |x_d - x_e| (mm). Returns the path of the PNG.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    if not traces:
+        raise ValueError("thesis_figure needs at least one trace")
+    n = len(traces)
+    fig, axes = plt.subplots(3, n, figsize=(3.4 * n + 2.6, 8.4), sharex="col", squeeze=False)
+    cmap = plt.get_cmap("tab10")
+    t_max = max(float(np.asarray(tr["time"])[-1]) for tr in traces.values())
+    force_max = max(max(float(np.linalg.norm(np.asarray(tr["ee_wrench"])[:, :3], axis=1).max()),
+                        float(np.max(tr.get("peak_force", 0.0)))) for tr in traces.values())  # fmt: skip
+    along_axis = all("axis_hand" in tr for tr in traces.values())
+    if along_axis:  # common, zoomed limits so that the columns compare at a glance
+        lows = [min(np.min(tr["axis_goal"]), np.min(tr["axis_hand"]), -float(tr.get("axis_limit", 0.0)))
+                for tr in traces.values()]  # fmt: skip
+        pos_ylim = (1e3 * min(lows) - 2.0, 22.0)
+
+    for col, (label, tr) in enumerate(traces.items()):
+        t = np.asarray(tr["time"])
+        starts = _phase_starts(tr)
+        ax_pos, ax_force, ax_tau = axes[:, col]
+
+        if along_axis:
+            if "button_travel" in tr:
+                ax_pos.plot(t, -1e3 * np.asarray(tr["button_travel"]), color="tab:green", lw=3.2, alpha=0.45,
+                            label="button cap", zorder=2)  # fmt: skip
+            ax_pos.plot(t, 1e3 * np.asarray(tr["axis_hand"]), color="k", lw=1.2, label="hand $x_e$", zorder=3)
+            ax_pos.plot(t, 1e3 * np.asarray(tr["axis_goal"]), color="tab:orange", lw=1.4, ls="--",
+                        label="goal $x_d$", zorder=3)  # fmt: skip
+            if "axis_limit" in tr:
+                limit = -1e3 * float(tr["axis_limit"])
+                ax_pos.axhline(limit, color="0.4", lw=0.9, ls=":", label="end of travel")
+            ax_pos.axhline(0.0, color="0.7", lw=0.7)
+            ax_pos.set_ylim(*pos_ylim)
+            if col == 0:
+                ax_pos.set_ylabel("position along press axis\nrel. to cap top (mm)")
+        else:
+            err = np.linalg.norm(np.asarray(tr["goal_pos"]) - np.asarray(tr["hand_pos"]), axis=1)
+            ax_pos.plot(t, 1e3 * err, color="k", lw=1.4, label=r"$|x_d - x_e|$")
+            if col == 0:
+                ax_pos.set_ylabel(r"position error $|x_d - x_e|$ (mm)")
+
+        force = np.linalg.norm(np.asarray(tr["ee_wrench"])[:, :3], axis=1)
+        ax_force.plot(t, force, color="tab:purple", lw=1.3, label="at the env step (50 Hz)")
+        if "peak_force" in tr:
+            peak = np.asarray(tr["peak_force"])
+            ax_force.plot(t, peak, color="0.45", lw=0.9, ls=":", label="running peak (every physics step)")
+            ax_force.text(0.97, 0.93, f"peak {peak[-1]:.2f} N", transform=ax_force.transAxes, ha="right", va="top",
+                          fontsize=9, bbox={"facecolor": "white", "edgecolor": "0.8", "pad": 2})  # fmt: skip
+        ax_force.set_ylim(-0.05 * force_max, 1.15 * force_max + 1e-9)
+        if col == 0:
+            ax_force.set_ylabel(r"contact force $\|f\|$ (N)")
+
+        limits = np.asarray(tr.get("torque_limits", np.array([50.0, 50.0, 50.0, 50.0, 15.0, 15.0, 15.0])))
+        ratio = np.asarray(tr["joint_torque"]) / limits
+        for j in range(ratio.shape[1]):
+            ax_tau.plot(t, ratio[:, j], color=cmap(j), lw=1.0, label=JOINT_NAMES[j] if j < len(JOINT_NAMES) else None)
+        if "max_torque_ratio" in tr:
+            ax_tau.plot(t, np.asarray(tr["max_torque_ratio"]), color="0.45", lw=0.8, ls=":",
+                        label=r"max $|\tau_i|/\tau_{i,\max}$ in the step")  # fmt: skip
+        for y in (-1.0, 1.0):
+            ax_tau.axhline(y, color="k", lw=0.9, ls="--")
+        ax_tau.set_ylim(-1.15, 1.15)
+        ax_tau.set_xlabel("time (s)")
+        if col == 0:
+            ax_tau.set_ylabel(r"joint torque / limit $\tau_i / \tau_{i,\max}$")
+
+        for ax in (ax_pos, ax_force, ax_tau):
+            for p, t_start in starts.items():
+                ax.axvline(t_start, color=PHASE_COLOURS[p][0], lw=1.0, ls="--", alpha=0.8)
+            ax.grid(True, alpha=0.3, lw=0.5)
+            ax.set_xlim(0.0, t_max)
+        if col > 0:
+            for ax in (ax_pos, ax_force, ax_tau):
+                ax.tick_params(labelleft=False)
+        ax_pos.set_title(label, fontsize=11)
+
+    # one legend per row, right of the last column; the phase markers go with the position row
+    handles, labels = axes[0, -1].get_legend_handles_labels()
+    for phase, (colour, text) in PHASE_COLOURS.items():
+        handles.append(Line2D([], [], color=colour, ls="--", lw=1.0))
+        labels.append(f"{text} (phase {phase})")
+    legend_kw = {"loc": "upper left", "bbox_to_anchor": (1.03, 1.0), "fontsize": 8, "frameon": False}
+    axes[0, -1].legend(handles, labels, **legend_kw)
+    axes[1, -1].legend(**legend_kw)
+    axes[2, -1].legend(**legend_kw)
+    fig.suptitle(title, fontsize=13)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
