@@ -94,8 +94,8 @@ def main(argv: list[str] | None = None) -> dict:
         "backends": {},
     }
     backends = ["numba", "numpy"] if HAVE_NUMBA else ["numpy"]
+    frame_skip = gym.make(args.env).unwrapped.frame_skip
     for backend in backends:
-        frame_skip = 20
         per_env = best_of(lambda b=backend: env_step_seconds(args.env, n_phys // frame_skip, b)[0], args.repeats)
         law, ft = law_seconds(args.env, backend, 20_000 if backend == "numba" else 2_000)
         phys_rate = frame_skip / per_env

@@ -175,7 +175,8 @@ def test_info_keys():
     assert "reward_reach" in info and "reward_press" in info
 
 
-def test_unstable_physics_truncates_with_flag_and_finite_observation():
+def test_unstable_physics_truncates_with_flag_and_finite_observation(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log (MUJOCO_LOG.TXT) into the working directory
     env = make()
     obs, _ = env.reset(seed=0)
     env.unwrapped.data.qvel[:7] = np.nan  # MuJoCo flags bad qvel and resets the state
