@@ -16,10 +16,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from impedance_gym import rotations as rot
 from impedance_gym import se3
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES, ImpedanceController, ImpedanceGains
 from impedance_gym.robot import READY_QPOS, ArmIndices, asset_path
 from impedance_gym.sensing import MeasuredState, WristForceTorqueSensor
+from impedance_gym.substeps import SubstepRunner
 
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 REWARD_TYPES = ("dense", "sparse")
@@ -41,11 +43,8 @@ OBS = {
     "wrench": slice(33, 39),
 }
 N_COMMON_OBS = 39
-WARNING_INDICES = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-)
+BAD_STATE_WARNINGS = np.array([int(w) for w in (
+    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)])
 
 
 # -- kwarg validation, shared by every task --------------------------------------------------------
@@ -145,6 +144,8 @@ class InteractionEnv(gym.Env):
         self._measured_wrench = np.zeros(6)
         self._last_obs: np.ndarray | None = None
         self._kp_scale = np.ones(6)
+        self._runner: SubstepRunner | None = None
+        self.qpos_max = np.zeros(0)
 
         self.action_space = self._make_action_space()
         n_obs = N_COMMON_OBS + self.task_obs_size
@@ -179,8 +180,8 @@ class InteractionEnv(gym.Env):
     def task_observation(self) -> np.ndarray:
         raise NotImplementedError
 
-    def task_update(self) -> None:
-        """Called after every physics step (track task state such as maximum travel)."""
+    # qpos addresses whose running maximum over every physics step the env records in ``qpos_max``
+    tracked_qpos: np.ndarray = np.zeros(0, dtype=np.int64)
 
     def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
         """(reward, reward terms, task info) after an env step; info must hold 'is_success'."""
@@ -199,6 +200,8 @@ class InteractionEnv(gym.Env):
         self.goal_mat[:] = d.site_xmat[site]
         self._kp_scale[:] = 1.0
         self.controller.gains = self.base_gains
+        self.qpos_max = d.qpos[self.tracked_qpos].copy()
+        self._nominal_quat = rot.mat_to_quat(self.nominal_goal_rotation())
         self.sensor.measure(d, self.wrench)
         self._measured_wrench[:] = self.wrench
         self.peak_force = 0.0
@@ -219,7 +222,7 @@ class InteractionEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite (no NaN/Inf), got {action}")
         # finite actions outside the box are clipped to it (documented)
-        action = np.minimum(np.maximum(action, self.action_space.low), self.action_space.high)
+        action = np.clip(action, self.action_space.low, self.action_space.high)
         self._apply_action(action)
         step_ratio, saturated = self._simulate()
         if self.unstable:
@@ -241,44 +244,55 @@ class InteractionEnv(gym.Env):
         if self.action_mode == "goal_absolute":
             low, high = self.task_box()
             pos = low + 0.5 * (action[:3] + 1.0) * (high - low)
-            rot = se3.so3_exp(MAX_GOAL_ANGLE * action[3:]) @ self.nominal_goal_rotation()
+            quat = rot.quat_mul(rot.rotvec_to_quat(MAX_GOAL_ANGLE * action[3:]), self._nominal_quat)
         else:
             pos = self.goal_pos + MAX_GOAL_STEP * action[:3]
-            rot = se3.so3_exp(MAX_GOAL_ROTATION_STEP * action[3:6]) @ self.goal_mat.reshape(3, 3)
+            step = rot.rotvec_to_quat(MAX_GOAL_ROTATION_STEP * action[3:6])
+            quat = rot.quat_mul(step, rot.mat_to_quat(self.goal_mat))
             if self.action_mode == "variable_impedance":
                 lo, hi = STIFFNESS_SCALE_RANGE
                 self._kp_scale[:] = np.exp(np.log(lo) + (action[6:] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
                 self.controller.gains = self.base_gains.scaled_stiffness(self._kp_scale)
-        self.set_goal(pos, rot)
+        self._set_goal_quat(pos, quat)
 
-    def set_goal(self, pos: np.ndarray, rot: np.ndarray) -> None:
+    def set_goal(self, pos: np.ndarray, rotation: np.ndarray) -> None:
         """Set x_d, kept inside the task box and within MAX_GOAL_OFFSET / MAX_GOAL_ANGLE of the hand."""
+        self._set_goal_quat(pos, rot.mat_to_quat(rotation))
+
+    def _set_goal_quat(self, pos: np.ndarray, quat: np.ndarray) -> None:
         d, site = self.data, self.arm.ee_site
         low, high = self.task_box()
         hand_pos = d.site_xpos[site]
         offset = np.asarray(pos, dtype=float) - hand_pos
-        dist = float(np.linalg.norm(offset))
+        dist = math.sqrt(float(offset @ offset))
         if dist > MAX_GOAL_OFFSET:
             offset *= MAX_GOAL_OFFSET / dist
-        self.goal_pos[:] = np.minimum(np.maximum(hand_pos + offset, low), high)
-        hand_rot = d.site_xmat[site].reshape(3, 3)
-        rel = se3.so3_log(np.asarray(rot) @ hand_rot.T)
-        angle = float(np.linalg.norm(rel))
-        if angle > MAX_GOAL_ANGLE:
-            rel *= MAX_GOAL_ANGLE / angle
-        self.goal_mat[:] = (se3.so3_exp(rel) @ hand_rot).reshape(9)
+        np.clip(hand_pos + offset, low, high, out=self.goal_pos)
+        hand_quat = rot.mat_to_quat(d.site_xmat[site])
+        rel = rot.quat_to_rotvec(rot.quat_mul(quat, rot.quat_conj(hand_quat)))  # world frame
+        rel = rot.clamp_rotvec(rel, MAX_GOAL_ANGLE)
+        self.goal_mat[:] = rot.quat_to_mat(rot.quat_mul(rot.rotvec_to_quat(rel), hand_quat))
 
     # -- the substep loop (hot path) --------------------------------------------------------------
     def _simulate(self) -> tuple[float, bool]:
+        n = self.frame_skip
+        ft_noise = self.np_random.normal(0.0, self.ft_noise_std, size=(n, 6)) if self.ft_noise_std else None
+        q_noise = self.np_random.normal(0.0, self.joint_noise_std, size=(n, 2, 7)) if self.joint_noise_std else None
+        if self.controller.backend == "numba":
+            if self._runner is None:
+                self._runner = SubstepRunner(self)
+            step_ratio, saturated, peak = self._runner.run(n, q_noise, ft_noise, self.tracked_qpos, self.qpos_max)
+        else:
+            step_ratio, saturated, peak = self._simulate_python(n, q_noise, ft_noise)
+        self.peak_force = max(self.peak_force, peak)
+        return self._after_substeps(step_ratio, saturated)
+
+    def _simulate_python(self, n: int, q_noise, ft_noise) -> tuple[float, bool, float]:
+        """Reference substep loop (the compiled one in impedance_gym.substeps does the same)."""
         m, d = self.model, self.data
         ctrl = self.controller
         act = self.arm.actuator
-        n = self.frame_skip
-        ft_noise = self.np_random.normal(0.0, self.ft_noise_std, size=(n, 6)) if self.ft_noise_std else None
-        if self.joint_noise_std:
-            q_noise = self.np_random.normal(0.0, self.joint_noise_std, size=(n, 2, 7))
-        step_ratio = 0.0
-        saturated = False
+        step_ratio, saturated, peak = 0.0, False, 0.0
         wrench, measured_wrench = self.wrench, self._measured_wrench
         for i in range(n):
             mujoco.mj_step1(m, d)
@@ -286,22 +300,21 @@ class InteractionEnv(gym.Env):
                 np.add(wrench, ft_noise[i], out=measured_wrench)
             else:
                 measured_wrench[:] = wrench
-            source = d if not self.joint_noise_std else self.measured.update(d, q_noise[i, 0], q_noise[i, 1])
+            source = d if q_noise is None else self.measured.update(d, q_noise[i, 0], q_noise[i, 1])
             d.ctrl[act] = ctrl.torque(source, self.goal_pos, self.goal_mat, measured_wrench)
             mujoco.mj_step2(m, d)
             self.sensor.measure(d, wrench)
             r = ctrl.max_torque_ratio
-            if r > step_ratio:
-                step_ratio = r
-            if r > 1.0:
-                saturated = True
-            self.task_update()
-            force = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
-            if force > self.peak_force:
-                self.peak_force = force
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))) or any(
-            d.warning[w].number for w in WARNING_INDICES
-        ):
+            step_ratio = max(step_ratio, r)
+            saturated = saturated or r > 1.0
+            peak = max(peak, math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2))
+            np.maximum(self.qpos_max, d.qpos[self.tracked_qpos], out=self.qpos_max)
+        return step_ratio, saturated, peak
+
+    def _after_substeps(self, step_ratio: float, saturated: bool) -> tuple[float, bool]:
+        d = self.data
+        # MuJoCo answers a NaN/Inf state or acceleration by a warning and a reset of the data
+        if d.warning.number[BAD_STATE_WARNINGS].any() or not math.isfinite(float(d.qpos.sum() + d.qvel.sum())):
             self.unstable = True
         self.max_torque_ratio_step = step_ratio
         self.max_torque_ratio = max(self.max_torque_ratio, step_ratio)
@@ -311,30 +324,34 @@ class InteractionEnv(gym.Env):
     # -- observation and info ---------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
         """Measured state; see the task class docstring for the element-by-element layout."""
-        d, site = self.data, self.arm.ee_site
+        m, d, site = self.model, self.data, self.arm.ee_site
+        # after mj_step2 the kinematics lag the integrated state by one step: refresh them
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
         if self.joint_noise_std:
             noise = self.np_random.normal(0.0, self.joint_noise_std, size=(2, 7))
             src = self.measured.update(d, noise[0], noise[1])
         else:
             src = d
-            # after mj_step2 the kinematics lag the integrated state by one step: refresh them
-            mujoco.mj_kinematics(self.model, d)
-            mujoco.mj_comPos(self.model, d)
-            mujoco.mj_comVel(self.model, d)
+        obs = np.empty(self.observation_space.shape[0])
         hand_pos = src.site_xpos[site].copy()
-        hand_rot = src.site_xmat[site].reshape(3, 3).copy()
-        twist = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, src, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        goal_rel_pos = hand_rot.T @ (self.goal_pos - hand_pos)
-        goal_rel_rot = se3.so3_log(hand_rot.T @ self.goal_mat.reshape(3, 3))
-        obs = np.concatenate([
-            src.qpos[self.arm.qpos], src.qvel[self.arm.dof],
-            hand_pos, se3.quat_from_matrix(hand_rot),
-            twist[3:], twist[:3],
-            goal_rel_pos, goal_rel_rot,
-            self._measured_wrench,
-            self.task_observation_from(hand_pos, hand_rot),
-        ])  # fmt: skip
+        hand_mat = src.site_xmat[site]
+        hand_rot = hand_mat.reshape(3, 3)
+        hand_quat = rot.mat_to_quat(hand_mat)
+        obs[OBS["qpos"]] = src.qpos[self.arm.qpos]
+        obs[OBS["qvel"]] = src.qvel[self.arm.dof]
+        obs[OBS["hand_pos"]] = hand_pos
+        obs[OBS["hand_quat"]] = hand_quat
+        twist = np.empty(6)
+        mujoco.mj_objectVelocity(m, src, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
+        obs[OBS["hand_linvel"]] = twist[3:]
+        obs[OBS["hand_angvel"]] = twist[:3]
+        obs[OBS["goal_rel_pos"]] = (self.goal_pos - hand_pos) @ hand_rot
+        goal_quat = rot.mat_to_quat(self.goal_mat)
+        obs[OBS["goal_rel_rot"]] = rot.quat_to_rotvec(rot.quat_mul(rot.quat_conj(hand_quat), goal_quat))
+        obs[OBS["wrench"]] = self._measured_wrench
+        obs[N_COMMON_OBS:] = self.task_observation_from(hand_pos, hand_rot)
         return obs
 
     def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:

@@ -132,11 +132,10 @@ class ButtonPressEnv(InteractionEnv):
         self._dof = int(m.jnt_dofadr[self._joint])
         self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button_base")
         self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
+        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
         self.env_stiffness = self.stiffness_range[0]
         self.button_pos = BUTTON_NOMINAL_POS.copy()
         self.button_axis = np.array([0.0, 0.0, -1.0])  # press direction, world
-        self.max_travel = 0.0
-        self.pressed = False
 
     # -- geometry the policy may know -------------------------------------------------------------
     @property
@@ -176,16 +175,16 @@ class ButtonPressEnv(InteractionEnv):
         m.body_pos[self._base] = self.button_pos
         m.body_quat[self._base] = quat
         self.button_axis = -se3.quat_to_matrix(quat)[:, 2]
-        self.max_travel = 0.0
-        self.pressed = False
         return {"env_stiffness": self.env_stiffness}
 
-    def task_update(self) -> None:
-        t = self.data.qpos[self._qadr]
-        if t > self.max_travel:
-            self.max_travel = t
-            if t >= PRESSED_FRACTION * self.travel:
-                self.pressed = True
+    @property
+    def max_travel(self) -> float:
+        """The largest travel seen at any physics step of the episode."""
+        return float(self.qpos_max[0])
+
+    @property
+    def pressed(self) -> bool:
+        return self.max_travel >= PRESSED_FRACTION * self.travel
 
     def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
         obs = np.zeros(self.task_obs_size)
