@@ -33,6 +33,7 @@ one with the Euler variant) and a numba kernel doing all the linear algebra in o
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import mujoco
@@ -56,6 +57,14 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 
 ORIENTATION_MODES = ("quaternion", "euler")
+_WARNED: list[bool] = []
+
+
+def _warn_no_numba() -> None:
+    if not _WARNED:
+        _WARNED.append(True)
+        warnings.warn("numba is not installed: using the pure-numpy impedance law and substep loop, about 8x "
+                      "slower (pip install 'impedance-gym[fast]')", RuntimeWarning, stacklevel=3)
 BACKENDS = ("numba", "numpy")
 N_ARM = 7
 
@@ -237,6 +246,8 @@ class ImpedanceController:
             raise ValueError(f"orientation must be one of {ORIENTATION_MODES}, got {orientation!r}")
         if backend is None:
             backend = "numba" if HAVE_NUMBA and orientation == "quaternion" else "numpy"
+            if not HAVE_NUMBA:
+                _warn_no_numba()
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if backend == "numba" and not HAVE_NUMBA:

@@ -127,6 +127,7 @@ class InteractionEnv(gym.Env):
 
         self.model = mujoco.MjModel.from_xml_path(str(asset_path(self.scene_file)))
         self.data = mujoco.MjData(self.model)
+        self._check_render_args(width, height, camera)
         self.arm = ArmIndices.from_model(self.model)
         self.base_gains = ImpedanceGains()
         self.controller = ImpedanceController(
@@ -151,6 +152,15 @@ class InteractionEnv(gym.Env):
         n_obs = N_COMMON_OBS + self.task_obs_size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
 
+    def _check_render_args(self, width: Any, height: Any, camera: Any) -> None:
+        vis = self.model.vis.global_
+        for name, value, limit in (("width", width, vis.offwidth), ("height", height, vis.offheight)):
+            if not isinstance(value, (int, np.integer)) or not 1 <= value <= limit:
+                raise ValueError(f"{name} must be an integer in [1, {limit}] (offscreen buffer), got {value!r}")
+        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera)) < 0:
+            names = tuple(self.model.camera(i).name for i in range(self.model.ncam))
+            raise ValueError(f"camera must be one of {names}, got {camera!r}")
+
     def _ready_hand_rotation(self) -> np.ndarray:
         scratch = mujoco.MjData(self.model)
         scratch.qpos[self.arm.qpos] = READY_QPOS
@@ -159,11 +169,9 @@ class InteractionEnv(gym.Env):
 
     # -- spaces -----------------------------------------------------------------------------------
     def _make_action_space(self) -> spaces.Box:
-        if self.action_mode == "goal_delta":
-            return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-        if self.action_mode == "variable_impedance":
-            return spaces.Box(-1.0, 1.0, shape=(12,), dtype=np.float32)
-        return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)  # goal_absolute, normalised (see task box)
+        # goal_delta and goal_absolute (normalised onto the task box): 6-D; variable_impedance adds 6 K_P scales
+        size = 12 if self.action_mode == "variable_impedance" else 6
+        return spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
 
     # -- task interface (overridden by tasks) -----------------------------------------------------
     def task_box(self) -> tuple[np.ndarray, np.ndarray]:
@@ -175,9 +183,6 @@ class InteractionEnv(gym.Env):
         raise NotImplementedError
 
     def task_reset(self) -> dict[str, Any]:
-        raise NotImplementedError
-
-    def task_observation(self) -> np.ndarray:
         raise NotImplementedError
 
     # qpos addresses whose running maximum over every physics step the env records in ``qpos_max``

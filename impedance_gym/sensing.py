@@ -76,6 +76,11 @@ def _wrench_kernel(force, torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_di
     out[5] = -(t2 + qx * f_ext[1] - qy * f_ext[0])
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product (np.cross costs ~10 us per call; this ~1 us)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 class WristForceTorqueSensor:
     """Compensated wrist F/T sensor; ``measure(data, out)`` writes h_e (6,) at the ee point, world frame."""
 
@@ -106,14 +111,14 @@ class WristForceTorqueSensor:
         lever = com - data.subtree_com[self.root]
         omega, v_o = data.cvel[hand, :3], data.cvel[hand, 3:]
         alpha, a_o = data.cacc[hand, :3], data.cacc[hand, 3:]
-        v_com = v_o + np.cross(omega, lever)
+        v_com = v_o + _cross(omega, lever)
         # classical COM acceleration minus gravity (MuJoCo's cacc carries -g from the world body)
-        a_com = a_o + np.cross(alpha, lever) + np.cross(omega, v_com)
+        a_com = a_o + _cross(alpha, lever) + _cross(omega, v_com)
         ximat = data.ximat[hand].reshape(3, 3)
         inertia = ximat @ self.inertia_local @ ximat.T
         f_ext = self.mass * a_com - f_int
-        t_int_com = t_int_site + np.cross(data.site_xpos[arm.ft_site] - com, f_int)
-        t_ext_com = inertia @ alpha + np.cross(omega, inertia @ omega) - t_int_com
+        t_int_com = t_int_site + _cross(data.site_xpos[arm.ft_site] - com, f_int)
+        t_ext_com = inertia @ alpha + _cross(omega, inertia @ omega) - t_int_com
         return f_ext, t_ext_com, com
 
     def measure(self, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
@@ -146,7 +151,7 @@ class WristForceTorqueSensor:
         """Readable reference for :meth:`measure`."""
         f_ext, t_ext_com, com = self.external_wrench(data)
         out[:3] = -f_ext
-        out[3:] = -(t_ext_com + np.cross(com - data.site_xpos[self.arm.ee_site], f_ext))
+        out[3:] = -(t_ext_com + _cross(com - data.site_xpos[self.arm.ee_site], f_ext))
         return out
 
 

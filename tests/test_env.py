@@ -107,6 +107,8 @@ def test_stiffness_range_is_sampled_per_reset_and_hidden_from_the_observation():
         ({"frame_skip": 0}, "frame_skip"),
         ({"render_mode": "depth_array"}, "render_mode"),
         ({"orientation_error": "rpy"}, "orientation_error"),
+        ({"camera": "nope"}, "camera must be one of"),
+        ({"width": 4000}, "width"),
     ],
 )
 def test_invalid_kwargs_raise_value_error_naming_the_kwarg(kwargs, match):
