@@ -26,10 +26,6 @@ import impedance_gym
 from impedance_gym.controller import HAVE_NUMBA
 
 
-def best_of(fn, repeats: int) -> float:
-    return min(fn() for _ in range(repeats))
-
-
 def raw_step_seconds(env_id: str, n_steps: int) -> float:
     env = gym.make(env_id)
     env.reset(seed=0)
@@ -76,12 +72,20 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="ButtonPress-v0")
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per measurement")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", default=None, help="also write the results to this file")
     args = parser.parse_args(argv)
 
     n_phys = int(args.seconds / 0.001)
-    raw = best_of(lambda: raw_step_seconds(args.env, n_phys), args.repeats)
+    backends = ["numba", "numpy"] if HAVE_NUMBA else ["numpy"]
+    frame_skip = gym.make(args.env).unwrapped.frame_skip
+    # interleave the measurements so that machine load affects all alike; keep the best of each
+    raw, per_env = np.inf, dict.fromkeys(backends, np.inf)
+    for _ in range(args.repeats):
+        raw = min(raw, raw_step_seconds(args.env, n_phys))
+        for backend in backends:
+            n_env = n_phys // frame_skip if backend == "numba" else n_phys // frame_skip // 5
+            per_env[backend] = min(per_env[backend], env_step_seconds(args.env, n_env, backend)[0])
     results = {
         "env_id": args.env,
         "impedance_gym": impedance_gym.__version__,
@@ -93,17 +97,14 @@ def main(argv: list[str] | None = None) -> dict:
         "raw_physics_steps_per_s": 1.0 / raw,
         "backends": {},
     }
-    backends = ["numba", "numpy"] if HAVE_NUMBA else ["numpy"]
-    frame_skip = gym.make(args.env).unwrapped.frame_skip
     for backend in backends:
-        per_env = best_of(lambda b=backend: env_step_seconds(args.env, n_phys // frame_skip, b)[0], args.repeats)
         law, ft = law_seconds(args.env, backend, 20_000 if backend == "numba" else 2_000)
-        phys_rate = frame_skip / per_env
+        phys_rate = frame_skip / per_env[backend]
         results["backends"][backend] = {
-            "env_steps_per_s": 1.0 / per_env,
+            "env_steps_per_s": 1.0 / per_env[backend],
             "physics_steps_per_s": phys_rate,
-            "us_per_physics_step": per_env / frame_skip * 1e6,
-            "overhead_us_per_physics_step": per_env / frame_skip * 1e6 - raw * 1e6,
+            "us_per_physics_step": per_env[backend] / frame_skip * 1e6,
+            "overhead_us_per_physics_step": per_env[backend] / frame_skip * 1e6 - raw * 1e6,
             "controller_call_us": law * 1e6,
             "ft_measure_call_us": ft * 1e6,
             "ratio_to_raw": phys_rate * raw,

@@ -40,21 +40,9 @@ import mujoco
 import numpy as np
 
 from impedance_gym import se3
+from impedance_gym.jit import HAVE_NUMBA, njit
 from impedance_gym.robot import READY_QPOS, TORQUE_LIMITS, ArmIndices
-
-try:  # numba is optional: it compiles the per-physics-step kernel
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        def wrap(fn):
-            return fn
-
-        return wrap if not args or not callable(args[0]) else args[0]
-
+from impedance_gym.rotations import mat_to_quat
 
 ORIENTATION_MODES = ("quaternion", "euler")
 _WARNED: list[bool] = []
@@ -94,65 +82,40 @@ class ImpedanceGains:
         return ImpedanceGains(kp=kp, kd=2.0 * self.damping_ratio * np.sqrt(kp * self.md), md=self.md)
 
 
-@njit(cache=True, fastmath=False)
-def _impedance_kernel(
-    ee_pos, ee_mat, jac, jacdot, qpos, qvel, mass, bias, passive,
-    goal_pos, goal_mat, wrench, kp, kd, md, q_posture, k_posture, d_null, damping2, tau_limit, tau_out,
+@njit(cache=True)
+def impedance_acceleration(
+    ee_pos, ee_mat, jac, jdq, qpos, qvel, goal_pos, goal_mat, wrench, kp, kd, md,
+    q_posture, k_posture, d_null, damping2, y_out,
 ):  # fmt: skip
-    """Quaternion-error impedance law, all linear algebra in one compiled call. Returns max |tau|/limit."""
+    """Joint acceleration command y (7,) of the quaternion-error law, all linear algebra in loops.
+
+    ``jac`` (6, >=7) holds [J_p; J_r] for the arm's 7 dofs in its first columns, ``jdq`` is Jdot qd (6,).
+    """
     n = N_ARM
-    # orientation error: quaternion of R_d R_e^T (Shepperd), scalar part >= 0, times 2
-    r = np.empty((3, 3))
+    # orientation error: quaternion of R_d R_e^T (scalar part >= 0), vector part times 2
+    r = np.empty(9)
     for i in range(3):
         for j in range(3):
-            r[i, j] = (
+            r[3 * i + j] = (
                 goal_mat[3 * i] * ee_mat[3 * j]
                 + goal_mat[3 * i + 1] * ee_mat[3 * j + 1]
                 + goal_mat[3 * i + 2] * ee_mat[3 * j + 2]
             )
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        w = 0.25 * s
-        x = (r[2, 1] - r[1, 2]) / s
-        y = (r[0, 2] - r[2, 0]) / s
-        z = (r[1, 0] - r[0, 1]) / s
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        w = (r[2, 1] - r[1, 2]) / s
-        x = 0.25 * s
-        y = (r[0, 1] + r[1, 0]) / s
-        z = (r[0, 2] + r[2, 0]) / s
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        w = (r[0, 2] - r[2, 0]) / s
-        x = (r[0, 1] + r[1, 0]) / s
-        y = 0.25 * s
-        z = (r[1, 2] + r[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        w = (r[1, 0] - r[0, 1]) / s
-        x = (r[0, 2] + r[2, 0]) / s
-        y = (r[1, 2] + r[2, 1]) / s
-        z = 0.25 * s
-    if w < 0.0:
-        x, y, z = -x, -y, -z
+    q_err = mat_to_quat(r)
     err = np.empty(6)
     err[0] = goal_pos[0] - ee_pos[0]
     err[1] = goal_pos[1] - ee_pos[1]
     err[2] = goal_pos[2] - ee_pos[2]
-    err[3] = 2.0 * x
-    err[4] = 2.0 * y
-    err[5] = 2.0 * z
+    err[3] = 2.0 * q_err[1]
+    err[4] = 2.0 * q_err[2]
+    err[5] = 2.0 * q_err[3]
     # task acceleration a = M_d^-1 (K_P xt - K_D xdot - h) - Jdot qd
     acc = np.empty(6)
     for i in range(6):
         xdot = 0.0
-        jdq = 0.0
         for k in range(n):
             xdot += jac[i, k] * qvel[k]
-            jdq += jacdot[i, k] * qvel[k]
-        acc[i] = (kp[i] * err[i] - kd[i] * xdot - wrench[i]) / md[i] - jdq
+        acc[i] = (kp[i] * err[i] - kd[i] * xdot - wrench[i]) / md[i] - jdq[i]
     # A = J J^T + lambda^2 I, Cholesky in place
     a = np.empty((6, 6))
     for i in range(6):
@@ -193,31 +156,95 @@ def _impedance_kernel(
         for k in range(i + 1, 6):
             v -= a[k, i] * rhs[k]
         rhs[i] = v / a[i, i]
-    yq = np.empty(n)
     for k in range(n):
         v = zq[k]
         for i in range(6):
             v += jac[i, k] * rhs[i]
-        yq[k] = v
+        y_out[k] = v
+
+
+@njit(cache=True)
+def saturated_torque(my, bias, passive, jac, wrench, tau_limit, tau_out):
+    """tau = M y + C + G - tau_passive + J^T h_e (``my`` = M y), clipped at the limits; returns max |tau|/limit."""
     ratio = 0.0
-    for k in range(n):
-        v = bias[k] - passive[k]
-        for j in range(n):
-            v += mass[k, j] * yq[j]
+    for k in range(N_ARM):
+        v = my[k] + bias[k] - passive[k]
         for i in range(6):
             v += jac[i, k] * wrench[i]
         lim = tau_limit[k]
-        if v > lim:
-            v_sat = lim
-        elif v < -lim:
-            v_sat = -lim
-        else:
-            v_sat = v
         rk = abs(v) / lim
         if rk > ratio:
             ratio = rk
-        tau_out[k] = v_sat
+        tau_out[k] = min(max(v, -lim), lim)
     return ratio
+
+
+@njit(cache=True)
+def _impedance_kernel(
+    ee_pos, ee_mat, jac, jacdot, qpos, qvel, mass, bias, passive,
+    goal_pos, goal_mat, wrench, kp, kd, md, q_posture, k_posture, d_null, damping2, tau_limit, tau_out,
+):  # fmt: skip
+    """The whole law with a dense mass matrix and the Jdot matrix (the controller's numba backend)."""
+    jdq = np.zeros(6)
+    for i in range(6):
+        for k in range(N_ARM):
+            jdq[i] += jacdot[i, k] * qvel[k]
+    y = np.empty(N_ARM)
+    impedance_acceleration(ee_pos, ee_mat, jac, jdq, qpos, qvel, goal_pos, goal_mat, wrench, kp, kd, md,
+                           q_posture, k_posture, d_null, damping2, y)
+    my = np.zeros(N_ARM)
+    for k in range(N_ARM):
+        for j in range(N_ARM):
+            my[k] += mass[k, j] * y[j]
+    return saturated_torque(my, bias, passive, jac, wrench, tau_limit, tau_out)
+
+
+@njit(cache=True)
+def arm_jacobians(point, cdof, cdof_dot, body_cvel, origin, qvel, jac_out, jdq_out):
+    """J = [J_p; J_r] (6, 7) and Jdot qd (6,) of a point on a body whose dof chain is the arm's 7 dofs.
+
+    Same as ``mj_jacSite`` / ``mj_jacDot`` (MuJoCo engine_support.c) from the com-based motion axes
+    ``cdof``/``cdof_dot`` (rows [angular, linear] at ``origin`` = subtree_com of the tree's root) and the
+    body's com-based velocity ``body_cvel``; tested against them in tests/test_substeps.py.
+    """
+    ox, oy, oz = point[0] - origin[0], point[1] - origin[1], point[2] - origin[2]
+    # linear velocity of the point itself: v_o + w x offset
+    w0, w1, w2 = body_cvel[0], body_cvel[1], body_cvel[2]
+    pv0 = body_cvel[3] + w1 * oz - w2 * oy
+    pv1 = body_cvel[4] + w2 * ox - w0 * oz
+    pv2 = body_cvel[5] + w0 * oy - w1 * ox
+    for i in range(6):
+        jdq_out[i] = 0.0
+    for k in range(N_ARM):
+        a0, a1, a2 = cdof[k, 0], cdof[k, 1], cdof[k, 2]
+        jac_out[0, k] = cdof[k, 3] + a1 * oz - a2 * oy
+        jac_out[1, k] = cdof[k, 4] + a2 * ox - a0 * oz
+        jac_out[2, k] = cdof[k, 5] + a0 * oy - a1 * ox
+        jac_out[3, k] = a0
+        jac_out[4, k] = a1
+        jac_out[5, k] = a2
+        b0, b1, b2 = cdof_dot[k, 0], cdof_dot[k, 1], cdof_dot[k, 2]
+        qd = qvel[k]
+        jdq_out[0] += (cdof_dot[k, 3] + b1 * oz - b2 * oy + a1 * pv2 - a2 * pv1) * qd
+        jdq_out[1] += (cdof_dot[k, 4] + b2 * ox - b0 * oz + a2 * pv0 - a0 * pv2) * qd
+        jdq_out[2] += (cdof_dot[k, 5] + b0 * oy - b1 * ox + a0 * pv1 - a1 * pv0) * qd
+        jdq_out[3] += b0 * qd
+        jdq_out[4] += b1 * qd
+        jdq_out[5] += b2 * qd
+
+
+@njit(cache=True)
+def arm_mass_times(values, rownnz, rowadr, colind, y, out):
+    """out = M[:7, :7] y from MuJoCo's sparse inertia d.M (lower triangle, CSR, diagonal last in each row)."""
+    for k in range(N_ARM):
+        out[k] = 0.0
+    for i in range(N_ARM):
+        start = rowadr[i]
+        for p in range(start, start + rownnz[i]):
+            j = colind[p]
+            out[i] += values[p] * y[j]
+            if j != i:
+                out[j] += values[p] * y[i]
 
 
 class ImpedanceController:

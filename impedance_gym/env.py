@@ -17,11 +17,11 @@ import numpy as np
 from gymnasium import spaces
 
 from impedance_gym import rotations as rot
-from impedance_gym import se3
+from impedance_gym import stepmath
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES, ImpedanceController, ImpedanceGains
 from impedance_gym.robot import READY_QPOS, ArmIndices, asset_path
 from impedance_gym.sensing import MeasuredState, WristForceTorqueSensor
-from impedance_gym.substeps import SubstepRunner
+from impedance_gym.substeps import BAD_STATE_WARNINGS, SubstepRunner, state_is_sane
 
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 REWARD_TYPES = ("dense", "sparse")
@@ -43,8 +43,6 @@ OBS = {
     "wrench": slice(33, 39),
 }
 N_COMMON_OBS = 39
-BAD_STATE_WARNINGS = np.array([int(w) for w in (
-    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)])
 
 
 # -- kwarg validation, shared by every task --------------------------------------------------------
@@ -84,6 +82,14 @@ def check_vector(name: str, value: Any, size: int) -> np.ndarray:
     if v.shape != (size,) or not np.all(np.isfinite(v)) or np.any(v < 0):
         raise ValueError(f"{name} must be {size} finite non-negative numbers, got {value!r}")
     return v
+
+
+def _pose(mat9: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    pose = np.zeros((4, 4))
+    pose[:3, :3] = mat9.reshape(3, 3)
+    pose[:3, 3] = pos
+    pose[3, 3] = 1.0
+    return pose
 
 
 class InteractionEnv(gym.Env):
@@ -149,6 +155,8 @@ class InteractionEnv(gym.Env):
         self.qpos_max = np.zeros(0)
 
         self.action_space = self._make_action_space()
+        self._action_low = self.action_space.low.astype(np.float64)
+        self._action_high = self.action_space.high.astype(np.float64)
         n_obs = N_COMMON_OBS + self.task_obs_size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
 
@@ -206,7 +214,7 @@ class InteractionEnv(gym.Env):
         self._kp_scale[:] = 1.0
         self.controller.gains = self.base_gains
         self.qpos_max = d.qpos[self.tracked_qpos].copy()
-        self._nominal_quat = rot.mat_to_quat(self.nominal_goal_rotation())
+        self._nominal_quat = rot.mat_to_quat(np.ascontiguousarray(self.nominal_goal_rotation()).reshape(9))
         self.sensor.measure(d, self.wrench)
         self._measured_wrench[:] = self.wrench
         self.peak_force = 0.0
@@ -224,11 +232,11 @@ class InteractionEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be finite (no NaN/Inf), got {action}")
         # finite actions outside the box are clipped to it (documented)
-        action = np.clip(action, self.action_space.low, self.action_space.high)
-        self._apply_action(action)
+        clipped = np.empty_like(action)
+        if not stepmath.clip_finite(action, self._action_low, self._action_high, clipped):
+            raise ValueError(f"action must be finite (no NaN/Inf), got {action}")
+        self._apply_action(clipped)
         step_ratio, saturated = self._simulate()
         if self.unstable:
             info = self._info({}, step_ratio=step_ratio, saturated=saturated)
@@ -246,37 +254,24 @@ class InteractionEnv(gym.Env):
 
     # -- goal update ------------------------------------------------------------------------------
     def _apply_action(self, action: np.ndarray) -> None:
-        if self.action_mode == "goal_absolute":
-            low, high = self.task_box()
-            pos = low + 0.5 * (action[:3] + 1.0) * (high - low)
-            quat = rot.quat_mul(rot.rotvec_to_quat(MAX_GOAL_ANGLE * action[3:]), self._nominal_quat)
-        else:
-            pos = self.goal_pos + MAX_GOAL_STEP * action[:3]
-            step = rot.rotvec_to_quat(MAX_GOAL_ROTATION_STEP * action[3:6])
-            quat = rot.quat_mul(step, rot.mat_to_quat(self.goal_mat))
-            if self.action_mode == "variable_impedance":
-                lo, hi = STIFFNESS_SCALE_RANGE
-                self._kp_scale[:] = np.exp(np.log(lo) + (action[6:] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
-                self.controller.gains = self.base_gains.scaled_stiffness(self._kp_scale)
-        self._set_goal_quat(pos, quat)
+        if self.action_mode == "variable_impedance":
+            lo, hi = STIFFNESS_SCALE_RANGE
+            self._kp_scale[:] = np.exp(np.log(lo) + (action[6:] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
+            self.controller.gains = self.base_gains.scaled_stiffness(self._kp_scale)
+        mode = stepmath.GOAL_ABSOLUTE if self.action_mode == "goal_absolute" else stepmath.GOAL_DELTA
+        d, site = self.data, self.arm.ee_site
+        low, high = self.task_box()
+        stepmath.update_goal(mode, action, self.goal_pos, self.goal_mat, d.site_xpos[site], d.site_xmat[site],
+                             low, high, self._nominal_quat, MAX_GOAL_STEP, MAX_GOAL_ROTATION_STEP,
+                             MAX_GOAL_OFFSET, MAX_GOAL_ANGLE)
 
     def set_goal(self, pos: np.ndarray, rotation: np.ndarray) -> None:
         """Set x_d, kept inside the task box and within MAX_GOAL_OFFSET / MAX_GOAL_ANGLE of the hand."""
-        self._set_goal_quat(pos, rot.mat_to_quat(rotation))
-
-    def _set_goal_quat(self, pos: np.ndarray, quat: np.ndarray) -> None:
         d, site = self.data, self.arm.ee_site
         low, high = self.task_box()
-        hand_pos = d.site_xpos[site]
-        offset = np.asarray(pos, dtype=float) - hand_pos
-        dist = math.sqrt(float(offset @ offset))
-        if dist > MAX_GOAL_OFFSET:
-            offset *= MAX_GOAL_OFFSET / dist
-        np.clip(hand_pos + offset, low, high, out=self.goal_pos)
-        hand_quat = rot.mat_to_quat(d.site_xmat[site])
-        rel = rot.quat_to_rotvec(rot.quat_mul(quat, rot.quat_conj(hand_quat)))  # world frame
-        rel = rot.clamp_rotvec(rel, MAX_GOAL_ANGLE)
-        self.goal_mat[:] = rot.quat_to_mat(rot.quat_mul(rot.rotvec_to_quat(rel), hand_quat))
+        quat = rot.mat_to_quat(np.ascontiguousarray(rotation, dtype=float).reshape(9))
+        stepmath.set_goal(np.asarray(pos, dtype=float), quat, self.goal_pos, self.goal_mat, d.site_xpos[site],
+                          d.site_xmat[site], low, high, MAX_GOAL_OFFSET, MAX_GOAL_ANGLE)
 
     # -- the substep loop (hot path) --------------------------------------------------------------
     def _simulate(self) -> tuple[float, bool]:
@@ -286,13 +281,18 @@ class InteractionEnv(gym.Env):
         if self.controller.backend == "numba":
             if self._runner is None:
                 self._runner = SubstepRunner(self)
-            step_ratio, saturated, peak = self._runner.run(n, q_noise, ft_noise, self.tracked_qpos, self.qpos_max)
+            result = self._runner.run(n, q_noise, ft_noise, self.tracked_qpos, self.qpos_max)
         else:
-            step_ratio, saturated, peak = self._simulate_python(n, q_noise, ft_noise)
+            result = self._simulate_python(n, q_noise, ft_noise)
+        step_ratio, saturated, peak, unstable = result
+        self.unstable = unstable
         self.peak_force = max(self.peak_force, peak)
-        return self._after_substeps(step_ratio, saturated)
+        self.max_torque_ratio_step = step_ratio
+        self.max_torque_ratio = max(self.max_torque_ratio, step_ratio)
+        self.torque_saturated = self.torque_saturated or saturated
+        return step_ratio, saturated
 
-    def _simulate_python(self, n: int, q_noise, ft_noise) -> tuple[float, bool, float]:
+    def _simulate_python(self, n: int, q_noise, ft_noise) -> tuple[float, bool, float, bool]:
         """Reference substep loop (the compiled one in impedance_gym.substeps does the same)."""
         m, d = self.model, self.data
         ctrl = self.controller
@@ -314,60 +314,43 @@ class InteractionEnv(gym.Env):
             saturated = saturated or r > 1.0
             peak = max(peak, math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2))
             np.maximum(self.qpos_max, d.qpos[self.tracked_qpos], out=self.qpos_max)
-        return step_ratio, saturated, peak
-
-    def _after_substeps(self, step_ratio: float, saturated: bool) -> tuple[float, bool]:
-        d = self.data
-        # MuJoCo answers a NaN/Inf state or acceleration by a warning and a reset of the data
-        if d.warning.number[BAD_STATE_WARNINGS].any() or not math.isfinite(float(d.qpos.sum() + d.qvel.sum())):
-            self.unstable = True
-        self.max_torque_ratio_step = step_ratio
-        self.max_torque_ratio = max(self.max_torque_ratio, step_ratio)
-        self.torque_saturated = self.torque_saturated or saturated
-        return step_ratio, saturated
+            if not state_is_sane(d.qpos, d.qvel, d.warning.number, BAD_STATE_WARNINGS):
+                return step_ratio, saturated, peak, True
+        # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        return step_ratio, saturated, peak, False
 
     # -- observation and info ---------------------------------------------------------------------
     def _observation(self) -> np.ndarray:
         """Measured state; see the task class docstring for the element-by-element layout."""
         m, d, site = self.model, self.data, self.arm.ee_site
-        # after mj_step2 the kinematics lag the integrated state by one step: refresh them
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
         if self.joint_noise_std:
             noise = self.np_random.normal(0.0, self.joint_noise_std, size=(2, 7))
             src = self.measured.update(d, noise[0], noise[1])
         else:
             src = d
         obs = np.empty(self.observation_space.shape[0])
-        hand_pos = src.site_xpos[site].copy()
-        hand_mat = src.site_xmat[site]
-        hand_rot = hand_mat.reshape(3, 3)
-        hand_quat = rot.mat_to_quat(hand_mat)
-        obs[OBS["qpos"]] = src.qpos[self.arm.qpos]
-        obs[OBS["qvel"]] = src.qvel[self.arm.dof]
-        obs[OBS["hand_pos"]] = hand_pos
-        obs[OBS["hand_quat"]] = hand_quat
         twist = np.empty(6)
         mujoco.mj_objectVelocity(m, src, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        obs[OBS["hand_linvel"]] = twist[3:]
-        obs[OBS["hand_angvel"]] = twist[:3]
-        obs[OBS["goal_rel_pos"]] = (self.goal_pos - hand_pos) @ hand_rot
-        goal_quat = rot.mat_to_quat(self.goal_mat)
-        obs[OBS["goal_rel_rot"]] = rot.quat_to_rotvec(rot.quat_mul(rot.quat_conj(hand_quat), goal_quat))
-        obs[OBS["wrench"]] = self._measured_wrench
-        obs[N_COMMON_OBS:] = self.task_observation_from(hand_pos, hand_rot)
+        hand_pos, hand_mat = src.site_xpos[site], src.site_xmat[site]
+        stepmath.common_observation(obs, src.qpos[self.arm.qpos], src.qvel[self.arm.dof], hand_pos, hand_mat, twist,
+                                    self.goal_pos, self.goal_mat, self._measured_wrench)
+        obs[N_COMMON_OBS:] = self.task_observation_from(hand_pos, hand_mat.reshape(3, 3))
         return obs
 
     def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
     def hand_pose(self) -> np.ndarray:
+        """The hand (probe tip, site ee) pose, 4x4 world frame."""
         d, site = self.data, self.arm.ee_site
-        return se3.make_transform(d.site_xmat[site].reshape(3, 3), d.site_xpos[site])
+        return _pose(d.site_xmat[site], d.site_xpos[site])
 
     def goal_pose(self) -> np.ndarray:
-        return se3.make_transform(self.goal_mat.reshape(3, 3), self.goal_pos)
+        """x_d, 4x4 world frame."""
+        return _pose(self.goal_mat, self.goal_pos)
 
     def _info(self, task_info: dict[str, Any], *, step_ratio: float, saturated: bool) -> dict[str, Any]:
         info = {

@@ -1,63 +1,126 @@
-"""Lean rotation helpers for the per-env-step path (MuJoCo's C ``mju_*`` routines plus scalar math).
+"""Lean scalar rotation math for the hot paths, compiled by numba when it is installed.
 
-:mod:`impedance_gym.se3` is the readable, validated, MuJoCo-free reference; these do the same few
-operations at a fraction of the cost (a numpy-level call is ~1 us, the se3 versions make dozens) and
-are tested against it in ``tests/test_rotations.py``. Quaternions are (w, x, y, z); matrices are
-row-major 9-vectors or 3x3.
+:mod:`impedance_gym.se3` is the readable, validated reference; these functions do the few operations the
+per-step code needs with plain scalar arithmetic, so numba compiles them (and the kernels that call them:
+the goal update and observation in :mod:`impedance_gym.stepmath`, the impedance law in
+:mod:`impedance_gym.controller`). Without numba they run as ordinary Python. Quaternions are (w, x, y, z)
+with w >= 0 where a sign is chosen; matrices are row-major 9-vectors. ``tests/test_rotations.py`` checks
+them against se3.
 """
 
 from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
+from impedance_gym.jit import njit
 
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+
+@njit(cache=True)
+def mat_to_quat(m: np.ndarray) -> np.ndarray:
+    """Shepperd's method on a row-major 3x3 (9,) rotation; returns w >= 0."""
+    tr = m[0] + m[4] + m[8]
     q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=float).reshape(9))
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q[0] = 0.25 * s
+        q[1] = (m[7] - m[5]) / s
+        q[2] = (m[2] - m[6]) / s
+        q[3] = (m[3] - m[1]) / s
+    elif m[0] > m[4] and m[0] > m[8]:
+        s = 2.0 * math.sqrt(1.0 + m[0] - m[4] - m[8])
+        q[0] = (m[7] - m[5]) / s
+        q[1] = 0.25 * s
+        q[2] = (m[1] + m[3]) / s
+        q[3] = (m[2] + m[6]) / s
+    elif m[4] > m[8]:
+        s = 2.0 * math.sqrt(1.0 + m[4] - m[0] - m[8])
+        q[0] = (m[2] - m[6]) / s
+        q[1] = (m[1] + m[3]) / s
+        q[2] = 0.25 * s
+        q[3] = (m[5] + m[7]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[8] - m[0] - m[4])
+        q[0] = (m[3] - m[1]) / s
+        q[1] = (m[2] + m[6]) / s
+        q[2] = (m[5] + m[7]) / s
+        q[3] = 0.25 * s
+    if q[0] < 0.0:
+        q *= -1.0
     return q
 
 
-def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, quat)
-    return mat
+@njit(cache=True)
+def quat_to_mat(q: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Row-major rotation matrix of a unit quaternion, written into ``out`` (9,)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    out[0] = 1.0 - 2.0 * (y * y + z * z)
+    out[1] = 2.0 * (x * y - w * z)
+    out[2] = 2.0 * (x * z + w * y)
+    out[3] = 2.0 * (x * y + w * z)
+    out[4] = 1.0 - 2.0 * (x * x + z * z)
+    out[5] = 2.0 * (y * z - w * x)
+    out[6] = 2.0 * (x * z - w * y)
+    out[7] = 2.0 * (y * z + w * x)
+    out[8] = 1.0 - 2.0 * (x * x + y * y)
+    return out
 
 
+@njit(cache=True)
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     q = np.empty(4)
-    mujoco.mju_mulQuat(q, a, b)
+    q[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    q[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    q[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    q[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
     return q
 
 
+@njit(cache=True)
 def quat_conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+    c = np.empty(4)
+    c[0] = q[0]
+    c[1] = -q[1]
+    c[2] = -q[2]
+    c[3] = -q[3]
+    return c
 
 
+@njit(cache=True)
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle, angle in [0, pi]) of a unit quaternion; q and -q agree."""
-    w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
+    sign = -1.0 if q[0] < 0.0 else 1.0
+    w, x, y, z = sign * q[0], sign * q[1], sign * q[2], sign * q[3]
     s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
-    scale = 2.0 * math.atan2(s, w) / s
-    return np.array([x * scale, y * scale, z * scale])
+    v = np.empty(3)
+    scale = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    v[0] = x * scale
+    v[1] = y * scale
+    v[2] = z * scale
+    return v
 
 
+@njit(cache=True)
 def rotvec_to_quat(v: np.ndarray) -> np.ndarray:
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    angle = math.sqrt(x * x + y * y + z * z)
+    angle = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    q = np.empty(4)
     if angle < 1e-12:
-        q = np.array([1.0, 0.5 * x, 0.5 * y, 0.5 * z])
-        return q / math.sqrt(q @ q)
+        q[0] = 1.0
+        q[1] = 0.5 * v[0]
+        q[2] = 0.5 * v[1]
+        q[3] = 0.5 * v[2]
+        return q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     s = math.sin(0.5 * angle) / angle
-    return np.array([math.cos(0.5 * angle), x * s, y * s, z * s])
+    q[0] = math.cos(0.5 * angle)
+    q[1] = v[0] * s
+    q[2] = v[1] * s
+    q[3] = v[2] * s
+    return q
 
 
-def clamp_rotvec(v: np.ndarray, max_angle: float) -> np.ndarray:
-    angle = math.sqrt(float(v @ v))
-    return v * (max_angle / angle) if angle > max_angle else v
+@njit(cache=True)
+def clamp_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    """``v`` scaled down to norm ``limit`` if it is longer (direction kept)."""
+    n = math.sqrt(np.sum(v * v))
+    return v * (limit / n) if n > limit else v.copy()

@@ -19,7 +19,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from impedance_gym.controller import HAVE_NUMBA, njit
+from impedance_gym.jit import HAVE_NUMBA, njit
 from impedance_gym.robot import ArmIndices
 
 

@@ -1,10 +1,12 @@
 """The substep loop compiled: ``frame_skip`` physics steps of [measure -> impedance law -> saturate -> step].
 
 Each Python-level call costs about 1 us, as much as a fifth of a raw ``mj_step`` of this model, so the
-whole loop runs in one numba function. It calls MuJoCo's C API (``mj_step1``, ``mj_jacSite``,
-``mj_jacDot``, ``mj_fullM``, ``mj_step2``, and for noisy joint sensing ``mj_kinematics`` ...
-``mj_rne``) directly through ctypes on the raw ``MjModel``/``MjData`` pointers, and the same compiled
-kernels as the controller and the F/T sensor (:func:`impedance_gym.controller._impedance_kernel`,
+whole loop runs in one numba function. It calls MuJoCo's C API (``mj_step1``, ``mj_step2``, and
+for noisy joint sensing ``mj_kinematics`` ... ``mj_rne``) directly through ctypes on the raw
+``MjModel``/``MjData`` pointers; J and Jdot qd come from MuJoCo's com-based motion axes and M y from its
+sparse inertia (:func:`impedance_gym.controller.arm_jacobians`, ``arm_mass_times``, equal to
+``mj_jacSite``/``mj_jacDot``/``mj_mulM`` to rounding), then the same compiled law and F/T kernels as the
+controller's numba backend (``impedance_acceleration``, ``saturated_torque``,
 :func:`impedance_gym.sensing._wrench_kernel`). ``InteractionEnv`` uses it when the controller backend
 is ``"numba"``; the Python loop in ``InteractionEnv._simulate_python`` is the reference it is tested
 against (``tests/test_substeps.py``).
@@ -23,7 +25,8 @@ import os
 import mujoco
 import numpy as np
 
-from impedance_gym.controller import HAVE_NUMBA, _impedance_kernel, njit
+from impedance_gym.controller import arm_jacobians, arm_mass_times, impedance_acceleration, saturated_torque
+from impedance_gym.jit import HAVE_NUMBA, njit
 from impedance_gym.sensing import _wrench_kernel
 
 _LOOP = None
@@ -50,9 +53,6 @@ def _build():
 
     step1 = fn("mj_step1", vp, vp)
     step2 = fn("mj_step2", vp, vp)
-    jac_site = fn("mj_jacSite", vp, vp, vp, vp, ci)
-    jac_dot = fn("mj_jacDot", vp, vp, vp, vp, vp, ci)
-    full_m = fn("mj_fullM", vp, vp, vp)
     kinematics = fn("mj_kinematics", vp, vp)
     com_pos = fn("mj_comPos", vp, vp)
     make_m = fn("mj_makeM", vp, vp)
@@ -65,16 +65,18 @@ def _build():
         n, m_ptr, d_ptr, dm_ptr, noisy,
         d_qpos, d_qvel, dm_qpos, dm_qvel, arm_qadr, arm_dof, q_noise,
         src_ee_pos, src_ee_mat, src_qpos, src_qvel, src_bias, src_passive,
-        jac, jacdot, mass, ee_site, ee_body,
+        src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_m, m_rownnz, m_rowadr, m_colind, jac, jdq,
         goal_pos, goal_mat, kp, kd, md, posture, k_post, d_null, damping2, tau_limit,
         ctrl, act, tau,
         s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel, cacc, hand_mass,
-        wrench, measured_wrench, ft_noise, use_ft_noise, track_qadr, track_max,
+        wrench, measured_wrench, ft_noise, use_ft_noise, track_qadr, track_max, warning_counts, bad_warnings,
     ):  # fmt: skip
         step_ratio = 0.0
         saturated = False
         peak = 0.0
         nv = d_qvel.shape[0]
+        y = np.empty(7)
+        my = np.empty(7)
         for i in range(n):
             step1(m_ptr, d_ptr)
             if noisy:
@@ -91,15 +93,13 @@ def _build():
                 com_vel(m_ptr, dm_ptr)
                 passive(m_ptr, dm_ptr)
                 rne(m_ptr, dm_ptr, 0, src_bias.ctypes.data)
-            jac_site(m_ptr, dm_ptr, jac[0].ctypes.data, jac[3].ctypes.data, ee_site)
-            jac_dot(m_ptr, dm_ptr, jacdot[0].ctypes.data, jacdot[3].ctypes.data, src_ee_pos.ctypes.data, ee_body)
-            full_m(m_ptr, dm_ptr, mass.ctypes.data)
+            arm_jacobians(src_ee_pos, src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_qvel, jac, jdq)
             for k in range(6):
                 measured_wrench[k] = wrench[k] + ft_noise[i, k] if use_ft_noise else wrench[k]
-            r = _impedance_kernel(
-                src_ee_pos, src_ee_mat, jac, jacdot, src_qpos, src_qvel, mass, src_bias, src_passive,
-                goal_pos, goal_mat, measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, tau_limit, tau,
-            )  # fmt: skip
+            impedance_acceleration(src_ee_pos, src_ee_mat, jac, jdq, src_qpos, src_qvel, goal_pos, goal_mat,
+                                   measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, y)
+            arm_mass_times(src_m, m_rownnz, m_rowadr, m_colind, y, my)
+            r = saturated_torque(my, src_bias, src_passive, jac, measured_wrench, tau_limit, tau)
             for k in range(act.shape[0]):
                 ctrl[act[k]] = tau[k]
             step2(m_ptr, d_ptr)
@@ -115,9 +115,46 @@ def _build():
             for k in range(track_qadr.shape[0]):
                 if d_qpos[track_qadr[k]] > track_max[k]:
                     track_max[k] = d_qpos[track_qadr[k]]
-        return step_ratio, saturated, peak
+            if not state_is_sane(d_qpos, d_qvel, warning_counts, bad_warnings):
+                return step_ratio, saturated, peak, True
+        # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
+        kinematics(m_ptr, d_ptr)
+        com_pos(m_ptr, d_ptr)
+        com_vel(m_ptr, d_ptr)
+        return step_ratio, saturated, peak, False
 
     return loop
+
+
+BAD_STATE_WARNINGS = np.array([int(w) for w in (
+    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)])
+
+
+@njit(cache=True)
+def state_is_sane(qpos, qvel, warning_counts, bad_warnings) -> bool:
+    """False after NaN/Inf in the state or a MuJoCo bad-qacc/qvel/qpos warning (MuJoCo then resets the data)."""
+    for w in bad_warnings:
+        if warning_counts[w] > 0:
+            return False
+    total = 0.0
+    for v in qpos:
+        total += v
+    for v in qvel:
+        total += v
+    return math.isfinite(total)
+
+
+def _dof_chain(model: mujoco.MjModel, body: int) -> list[int]:
+    """The dofs that move ``body``, root first (what mj_jacSite's nonzero columns are)."""
+    dof = int(model.body_dofadr[body]) + int(model.body_dofnum[body]) - 1
+    while dof < 0 and body > 0:  # a body without joints: start from its parent's last dof
+        body = int(model.body_parentid[body])
+        dof = int(model.body_dofadr[body]) + int(model.body_dofnum[body]) - 1
+    chain = []
+    while dof >= 0:
+        chain.append(dof)
+        dof = int(model.dof_parentid[dof])
+    return chain[::-1]
 
 
 def compiled_loop():
@@ -151,9 +188,13 @@ class SubstepRunner:
             m._address, d._address, src._address, noisy,
             d.qpos, d.qvel, dm.qpos, dm.qvel, arm.qpos.astype(np.int64), arm.dof.astype(np.int64),
         )  # fmt: skip
+        ee_body = int(m.site_bodyid[arm.ee_site])
+        if _dof_chain(m, ee_body) != list(range(7)):
+            raise ValueError("the compiled loop needs the hand's dof chain to be exactly the arm's dofs 0..6")
         self.src = (
             src.site_xpos[arm.ee_site], src.site_xmat[arm.ee_site], src.qpos, src.qvel, src.qfrc_bias,
-            src.qfrc_passive, ctrl._jac, ctrl._jacdot, ctrl._mass, arm.ee_site, int(m.site_bodyid[arm.ee_site]),
+            src.qfrc_passive, src.cdof, src.cdof_dot, src.cvel[ee_body], src.subtree_com[m.body_rootid[ee_body]],
+            src.M, m.M_rownnz, m.M_rowadr, m.M_colind, np.zeros((6, 7)), np.zeros(6),
         )  # fmt: skip
         self.sense = (
             d.sensordata[fs], d.sensordata[ts], d.site_xmat[arm.ft_site], d.site_xpos[arm.ft_site],
@@ -161,11 +202,13 @@ class SubstepRunner:
             d.subtree_com[sensor.root], d.cvel[hand], d.cacc[hand], sensor.mass,
         )  # fmt: skip
         self.ctrl_views = (d.ctrl, arm.actuator.astype(np.int64), ctrl.tau)
+        self.warnings = (d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
         self._empty_ftnoise = np.zeros((1, 6))
 
     def run(self, n: int, q_noise: np.ndarray | None, ft_noise: np.ndarray | None,
-            track_qadr: np.ndarray, track_max: np.ndarray) -> tuple[float, bool, float]:
+            track_qadr: np.ndarray, track_max: np.ndarray) -> tuple[float, bool, float, bool]:
+        """Run n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
         env = self.env
         if self._bound_to is None or self._bound_to[0] is not env.data or self._bound_to[1] is not env.measured.data:
             self.bind()
@@ -177,11 +220,12 @@ class SubstepRunner:
             ctrl.null_damping, ctrl.pinv_damping2, ctrl.torque_limits,
             *self.ctrl_views, *self.sense, env.wrench, env._measured_wrench,
             self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None, track_qadr, track_max,
+            *self.warnings,
         )  # fmt: skip
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("loop", "static", "src", "sense", "ctrl_views"):
+        for key in ("loop", "static", "src", "sense", "ctrl_views", "warnings"):
             state.pop(key, None)
         state["_bound_to"] = None
         return state

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -134,14 +135,14 @@ class ButtonPressEnv(InteractionEnv):
         self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
         self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
         self.env_stiffness = self.stiffness_range[0]
-        self.button_pos = BUTTON_NOMINAL_POS.copy()
-        self.button_axis = np.array([0.0, 0.0, -1.0])  # press direction, world
+        self._place_button(BUTTON_NOMINAL_POS.copy(), np.array([0.0, 0.0, -1.0]))
 
     # -- geometry the policy may know -------------------------------------------------------------
-    @property
-    def button_top(self) -> np.ndarray:
-        """World position of the cap's top face centre with the button at rest."""
-        return self.button_pos - (self.travel + CAP_PROTRUSION) * self.button_axis
+    def _place_button(self, pos: np.ndarray, axis: np.ndarray) -> None:
+        self.button_pos = pos
+        self.button_axis = axis  # press direction, world
+        # world position of the cap's top face centre with the button at rest
+        self.button_top = pos - (self.travel + CAP_PROTRUSION) * axis
 
     @property
     def button_travel(self) -> float:
@@ -168,13 +169,13 @@ class ButtonPressEnv(InteractionEnv):
         m.dof_damping[self._dof] = self.button_damping
         m.jnt_range[self._joint] = (0.0, self.travel)
         m.body_pos[self._cap] = (0.0, 0.0, self.travel + CAP_PROTRUSION - 0.004)
-        self.button_pos = BUTTON_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.button_pos_range
+        pos = BUTTON_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.button_pos_range
         tilt = rng.uniform(0.0, self.button_tilt_range) if self.button_tilt_range else 0.0
         heading = rng.uniform(0.0, 2.0 * np.pi)
         quat = se3.quat_from_axis_angle(np.array([np.cos(heading), np.sin(heading), 0.0]), tilt)
-        m.body_pos[self._base] = self.button_pos
+        m.body_pos[self._base] = pos
         m.body_quat[self._base] = quat
-        self.button_axis = -se3.quat_to_matrix(quat)[:, 2]
+        self._place_button(pos, -se3.quat_to_matrix(quat)[:, 2])
         return {"env_stiffness": self.env_stiffness}
 
     @property
@@ -198,8 +199,8 @@ class ButtonPressEnv(InteractionEnv):
         success = self.pressed and travel <= RELEASED_FRACTION * self.travel
         tip = self.data.site_xpos[self.arm.ee_site]
         terms = {
-            "reach": tolerance(float(np.linalg.norm(tip - self.button_top)), (0.0, 0.003), 0.1),
-            "press": float(np.clip(travel / self.travel, 0.0, 1.0)),
+            "reach": tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.1),
+            "press": min(max(travel / self.travel, 0.0), 1.0),
             "pressed": float(self.pressed),
             "success": float(success),
             "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
