@@ -55,3 +55,50 @@ def test_compiled_loop_tracks_the_button_travel_every_physics_step():
                 break
         assert info["is_success"]
         assert info["button_max_travel"] >= max(travels)
+
+
+def test_jacobian_and_mass_kernels_equal_mujoco():
+    import mujoco
+
+    from impedance_gym.controller import arm_jacobians, arm_mass_times
+    from impedance_gym.robot import load_model
+
+    m = load_model("button_press.xml")
+    d = mujoco.MjData(m)
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+    body = m.site_bodyid[site]
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        d.qpos[:7] = rng.uniform(m.jnt_range[:7, 0], m.jnt_range[:7, 1])
+        d.qvel[:] = rng.normal(0.0, 1.0, m.nv)
+        mujoco.mj_forward(m, d)
+        jp, jr, jpd, jrd = (np.zeros((3, m.nv)) for _ in range(4))
+        mujoco.mj_jacSite(m, d, jp, jr, site)
+        mujoco.mj_jacDot(m, d, jpd, jrd, d.site_xpos[site], body)
+        jac, jdq = np.zeros((6, 7)), np.zeros(6)
+        arm_jacobians(d.site_xpos[site], d.cdof, d.cdof_dot, d.cvel[body], d.subtree_com[m.body_rootid[body]],
+                      d.qvel, jac, jdq)
+        np.testing.assert_allclose(jac, np.vstack([jp, jr])[:, :7], atol=1e-12)
+        np.testing.assert_allclose(jdq, np.vstack([jpd, jrd])[:, :7] @ d.qvel[:7], atol=1e-12)
+        y = np.zeros(m.nv)
+        y[:7] = rng.normal(size=7)
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        my = np.zeros(7)
+        arm_mass_times(d.M, m.M_rownnz, m.M_rowadr, m.M_colind, y, my)
+        np.testing.assert_allclose(my, (full @ y)[:7], atol=1e-12)
+        # a wrong input must show: the point moved by 1 mm changes J
+        arm_jacobians(d.site_xpos[site] + 1e-3, d.cdof, d.cdof_dot, d.cvel[body],
+                      d.subtree_com[m.body_rootid[body]], d.qvel, jac, jdq)
+        assert np.abs(jac - np.vstack([jp, jr])[:, :7]).max() > 1e-5
+
+
+def test_unstable_state_stops_the_compiled_loop_early(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
+    env = gym.make("ButtonPress-v0", controller_backend="numba")
+    env.reset(seed=0)
+    u = env.unwrapped
+    u.data.qvel[:7] = np.inf
+    _, _, terminated, truncated, info = env.step(np.zeros(6))
+    assert truncated and info["unstable"]
+    assert u.data.time < 0.005  # it stopped at the first bad step instead of running all 20
