@@ -11,8 +11,9 @@ controller's numba backend (``impedance_acceleration``, ``saturated_torque``,
 is ``"numba"``; the Python loop in ``InteractionEnv._simulate_python`` is the reference it is tested
 against (``tests/test_substeps.py``).
 
-The compiled function embeds the addresses of this process's libmujoco functions, so it is compiled
-once per process on first use (a few seconds) rather than cached on disk.
+The loop calls libmujoco through function addresses passed in at run time (an llvmlite ``inttoptr``
+intrinsic), not through ctypes objects baked into the code, so numba can cache the compiled loop on disk:
+the first process compiles it (a few seconds), later ones load it.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from impedance_gym.controller import arm_jacobians, arm_mass_times, impedance_ac
 from impedance_gym.jit import HAVE_NUMBA, njit
 from impedance_gym.sensing import _wrench_kernel
 
-_LOOP = None
+_FUNCTION_TABLE: np.ndarray | None = None
 
 
 def _libmujoco() -> ctypes.CDLL:
@@ -41,89 +42,117 @@ def _libmujoco() -> ctypes.CDLL:
     return ctypes.CDLL(candidates[0])
 
 
-def _build():
+# Indices of the MuJoCo functions in the address table passed to the loop.
+_FUNCTIONS = ("mj_step1", "mj_step2", "mj_kinematics", "mj_comPos", "mj_makeM", "mj_comVel", "mj_passive", "mj_rne")
+STEP1, STEP2, KINEMATICS, COM_POS, MAKE_M, COM_VEL, PASSIVE, RNE = range(len(_FUNCTIONS))
+
+
+def function_table() -> np.ndarray:
+    """Addresses of the libmujoco functions the loop calls (the same library the mujoco module uses)."""
     lib = _libmujoco()
-    vp, ci = ctypes.c_void_p, ctypes.c_int
+    return np.array([ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in _FUNCTIONS], dtype=np.int64)
 
-    def fn(name, *argtypes):
-        f = getattr(lib, name)
-        f.argtypes = list(argtypes)
-        f.restype = None
-        return f
 
-    step1 = fn("mj_step1", vp, vp)
-    step2 = fn("mj_step2", vp, vp)
-    kinematics = fn("mj_kinematics", vp, vp)
-    com_pos = fn("mj_comPos", vp, vp)
-    make_m = fn("mj_makeM", vp, vp)
-    com_vel = fn("mj_comVel", vp, vp)
-    passive = fn("mj_passive", vp, vp)
-    rne = fn("mj_rne", vp, vp, ci, vp)
+if HAVE_NUMBA:
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
 
-    @njit
-    def loop(
-        n, m_ptr, d_ptr, dm_ptr, noisy,
-        d_qpos, d_qvel, dm_qpos, dm_qvel, arm_qadr, arm_dof, q_noise,
-        src_ee_pos, src_ee_mat, src_qpos, src_qvel, src_bias, src_passive,
-        src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_m, m_rownnz, m_rowadr, m_colind, jac, jdq,
-        goal_pos, goal_mat, kp, kd, md, posture, k_post, d_null, damping2, tau_limit,
-        ctrl, act, tau,
-        s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel, cacc, hand_mass,
-        wrench, measured_wrench, ft_noise, use_ft_noise, track_qadr, track_max, warning_counts, bad_warnings,
-    ):  # fmt: skip
-        step_ratio = 0.0
-        saturated = False
-        peak = 0.0
-        nv = d_qvel.shape[0]
-        y = np.empty(7)
-        my = np.empty(7)
-        for i in range(n):
-            step1(m_ptr, d_ptr)
-            if noisy:
-                for k in range(d_qpos.shape[0]):
-                    dm_qpos[k] = d_qpos[k]
-                for k in range(nv):
-                    dm_qvel[k] = d_qvel[k]
-                for k in range(arm_qadr.shape[0]):
-                    dm_qpos[arm_qadr[k]] += q_noise[i, 0, k]
-                    dm_qvel[arm_dof[k]] += q_noise[i, 1, k]
-                kinematics(m_ptr, dm_ptr)
-                com_pos(m_ptr, dm_ptr)
-                make_m(m_ptr, dm_ptr)
-                com_vel(m_ptr, dm_ptr)
-                passive(m_ptr, dm_ptr)
-                rne(m_ptr, dm_ptr, 0, src_bias.ctypes.data)
-            arm_jacobians(src_ee_pos, src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_qvel, jac, jdq)
-            for k in range(6):
-                measured_wrench[k] = wrench[k] + ft_noise[i, k] if use_ft_noise else wrench[k]
-            impedance_acceleration(src_ee_pos, src_ee_mat, jac, jdq, src_qpos, src_qvel, goal_pos, goal_mat,
-                                   measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, y)
-            arm_mass_times(src_m, m_rownnz, m_rowadr, m_colind, y, my)
-            r = saturated_torque(my, src_bias, src_passive, jac, measured_wrench, tau_limit, tau)
-            for k in range(act.shape[0]):
-                ctrl[act[k]] = tau[k]
-            step2(m_ptr, d_ptr)
-            _wrench_kernel(s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel,
-                           cacc, hand_mass, wrench)
-            if r > step_ratio:
-                step_ratio = r
-            if r > 1.0:
-                saturated = True
-            f = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
-            if f > peak:
-                peak = f
-            for k in range(track_qadr.shape[0]):
-                if d_qpos[track_qadr[k]] > track_max[k]:
-                    track_max[k] = d_qpos[track_qadr[k]]
-            if not state_is_sane(d_qpos, d_qvel, warning_counts, bad_warnings):
-                return step_ratio, saturated, peak, True
-        # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
-        kinematics(m_ptr, d_ptr)
-        com_pos(m_ptr, d_ptr)
-        com_vel(m_ptr, d_ptr)
-        return step_ratio, saturated, peak, False
+    @intrinsic
+    def _call_md(typingctx, fn, m, d):
+        """Call ``void fn(const mjModel*, mjData*)`` given integer addresses (keeps the loop cacheable)."""
 
-    return loop
+        def codegen(context, builder, signature, args):
+            vp = cgutils.voidptr_t
+            fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+            ptr = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(ptr, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
+            return context.get_dummy_value()
+
+        return types.void(types.int64, types.int64, types.int64), codegen
+
+    @intrinsic
+    def _call_rne(typingctx, fn, m, d, flg_acc, result):
+        """Call ``void mj_rne(const mjModel*, mjData*, int flg_acc, mjtNum* result)``."""
+
+        def codegen(context, builder, signature, args):
+            vp = cgutils.voidptr_t
+            fnty = ir.FunctionType(ir.VoidType(), [vp, vp, ir.IntType(32), vp])
+            ptr = builder.inttoptr(args[0], fnty.as_pointer())
+            flag = builder.trunc(args[3], ir.IntType(32))
+            builder.call(ptr, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp), flag,
+                               builder.inttoptr(args[4], vp)])
+            return context.get_dummy_value()
+
+        return types.void(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
+else:  # pragma: no cover - the compiled loop is only used with numba
+    _call_md = _call_rne = None
+
+
+@njit(cache=True)
+def substep_loop(
+    n, fns, m_ptr, d_ptr, dm_ptr, noisy,
+    d_qpos, d_qvel, dm_qpos, dm_qvel, arm_qadr, arm_dof, q_noise,
+    src_ee_pos, src_ee_mat, src_qpos, src_qvel, src_bias, src_passive,
+    src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_m, m_rownnz, m_rowadr, m_colind, jac, jdq,
+    goal_pos, goal_mat, kp, kd, md, posture, k_post, d_null, damping2, tau_limit,
+    ctrl, act, tau,
+    s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel, cacc, hand_mass,
+    wrench, measured_wrench, ft_noise, use_ft_noise, track_qadr, track_max, warning_counts, bad_warnings,
+):  # fmt: skip
+    """n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
+    step_ratio = 0.0
+    saturated = False
+    peak = 0.0
+    nv = d_qvel.shape[0]
+    y = np.empty(7)
+    my = np.empty(7)
+    for i in range(n):
+        _call_md(fns[STEP1], m_ptr, d_ptr)
+        if noisy:
+            for k in range(d_qpos.shape[0]):
+                dm_qpos[k] = d_qpos[k]
+            for k in range(nv):
+                dm_qvel[k] = d_qvel[k]
+            for k in range(arm_qadr.shape[0]):
+                dm_qpos[arm_qadr[k]] += q_noise[i, 0, k]
+                dm_qvel[arm_dof[k]] += q_noise[i, 1, k]
+            _call_md(fns[KINEMATICS], m_ptr, dm_ptr)
+            _call_md(fns[COM_POS], m_ptr, dm_ptr)
+            _call_md(fns[MAKE_M], m_ptr, dm_ptr)
+            _call_md(fns[COM_VEL], m_ptr, dm_ptr)
+            _call_md(fns[PASSIVE], m_ptr, dm_ptr)
+            _call_rne(fns[RNE], m_ptr, dm_ptr, 0, src_bias.ctypes.data)
+        arm_jacobians(src_ee_pos, src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_qvel, jac, jdq)
+        for k in range(6):
+            measured_wrench[k] = wrench[k] + ft_noise[i, k] if use_ft_noise else wrench[k]
+        impedance_acceleration(src_ee_pos, src_ee_mat, jac, jdq, src_qpos, src_qvel, goal_pos, goal_mat,
+                               measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, y)
+        arm_mass_times(src_m, m_rownnz, m_rowadr, m_colind, y, my)
+        r = saturated_torque(my, src_bias, src_passive, jac, measured_wrench, tau_limit, tau)
+        for k in range(act.shape[0]):
+            ctrl[act[k]] = tau[k]
+        _call_md(fns[STEP2], m_ptr, d_ptr)
+        _wrench_kernel(s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel,
+                       cacc, hand_mass, wrench)
+        if r > step_ratio:
+            step_ratio = r
+        if r > 1.0:
+            saturated = True
+        f = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
+        if f > peak:
+            peak = f
+        for k in range(track_qadr.shape[0]):
+            if d_qpos[track_qadr[k]] > track_max[k]:
+                track_max[k] = d_qpos[track_qadr[k]]
+        if not state_is_sane(d_qpos, d_qvel, warning_counts, bad_warnings):
+            return step_ratio, saturated, peak, True
+    # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
+    _call_md(fns[KINEMATICS], m_ptr, d_ptr)
+    _call_md(fns[COM_POS], m_ptr, d_ptr)
+    _call_md(fns[COM_VEL], m_ptr, d_ptr)
+    return step_ratio, saturated, peak, False
 
 
 BAD_STATE_WARNINGS = np.array([int(w) for w in (
@@ -157,14 +186,14 @@ def _dof_chain(model: mujoco.MjModel, body: int) -> list[int]:
     return chain[::-1]
 
 
-def compiled_loop():
-    """The compiled substep loop (built and JIT-compiled on first call in this process)."""
-    global _LOOP
+def mujoco_functions() -> np.ndarray:
+    """The address table for :func:`substep_loop` (looked up once per process)."""
+    global _FUNCTION_TABLE
     if not HAVE_NUMBA:
         raise RuntimeError("the compiled substep loop needs numba")
-    if _LOOP is None:
-        _LOOP = _build()
-    return _LOOP
+    if _FUNCTION_TABLE is None:
+        _FUNCTION_TABLE = function_table()
+    return _FUNCTION_TABLE
 
 
 class SubstepRunner:
@@ -172,7 +201,7 @@ class SubstepRunner:
 
     def __init__(self, env) -> None:
         self.env = env
-        self.loop = compiled_loop()
+        self.functions = mujoco_functions()
         self._bound_to = None
 
     def bind(self) -> None:
@@ -214,8 +243,8 @@ class SubstepRunner:
             self.bind()
         ctrl = env.controller
         g = ctrl.gains
-        return self.loop(
-            n, *self.static, self._empty_qnoise if q_noise is None else q_noise,
+        return substep_loop(
+            n, self.functions, *self.static, self._empty_qnoise if q_noise is None else q_noise,
             *self.src, env.goal_pos, env.goal_mat, g.kp, g.kd, g.md, ctrl.posture, ctrl.posture_stiffness,
             ctrl.null_damping, ctrl.pinv_damping2, ctrl.torque_limits,
             *self.ctrl_views, *self.sense, env.wrench, env._measured_wrench,
@@ -225,11 +254,11 @@ class SubstepRunner:
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("loop", "static", "src", "sense", "ctrl_views", "warnings"):
+        for key in ("functions", "static", "src", "sense", "ctrl_views", "warnings"):
             state.pop(key, None)
         state["_bound_to"] = None
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self.loop = compiled_loop()
+        self.functions = mujoco_functions()
