@@ -205,7 +205,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.func(args, args.subparser))  # the subparser: its errors name the subcommand
+    try:
+        return int(args.func(args, args.subparser))  # the subparser: its errors name the subcommand
+    except ModuleNotFoundError as exc:
+        if exc.name in _CLI_EXTRAS:
+            args.subparser.error(f"{exc.name} is needed for this command: pip install 'impedance-gym[cli]'")
+        raise
+
+
+_CLI_EXTRAS = ("tqdm", "matplotlib")
 
 
 if __name__ == "__main__":
