@@ -180,26 +180,6 @@ def saturated_torque(my, bias, passive, jac, wrench, tau_limit, tau_out):
 
 
 @njit(cache=True)
-def _impedance_kernel(
-    ee_pos, ee_mat, jac, jacdot, qpos, qvel, mass, bias, passive,
-    goal_pos, goal_mat, wrench, kp, kd, md, q_posture, k_posture, d_null, damping2, tau_limit, tau_out,
-):  # fmt: skip
-    """The whole law with a dense mass matrix and the Jdot matrix (the controller's numba backend)."""
-    jdq = np.zeros(6)
-    for i in range(6):
-        for k in range(N_ARM):
-            jdq[i] += jacdot[i, k] * qvel[k]
-    y = np.empty(N_ARM)
-    impedance_acceleration(ee_pos, ee_mat, jac, jdq, qpos, qvel, goal_pos, goal_mat, wrench, kp, kd, md,
-                           q_posture, k_posture, d_null, damping2, y)
-    my = np.zeros(N_ARM)
-    for k in range(N_ARM):
-        for j in range(N_ARM):
-            my[k] += mass[k, j] * y[j]
-    return saturated_torque(my, bias, passive, jac, wrench, tau_limit, tau_out)
-
-
-@njit(cache=True)
 def arm_jacobians(point, cdof, cdof_dot, body_cvel, origin, qvel, jac_out, jdq_out):
     """J = [J_p; J_r] (6, 7) and Jdot qd (6,) of a point on a body whose dof chain is the arm's 7 dofs.
 
@@ -292,9 +272,12 @@ class ImpedanceController:
         self.pinv_damping2 = float(pinv_damping) ** 2
         self.torque_limits = np.asarray(torque_limits, dtype=float)
         nv = model.nv
-        self._jac = np.zeros((6, nv))
+        self._jac = np.zeros((6, nv))  # numpy path: MuJoCo's full-width J; compiled path: first 7 columns
         self._jacdot = np.zeros((6, nv))
         self._mass = np.zeros((nv, nv))
+        self._jdq = np.zeros(6)
+        self._y = np.zeros(N_ARM)
+        self._my = np.zeros(N_ARM)
         self.tau = np.zeros(N_ARM)  # last saturated command
         self.max_torque_ratio = 0.0  # last max |tau_i| / limit_i before saturation
         self._bound: mujoco.MjData | None = None
@@ -308,35 +291,37 @@ class ImpedanceController:
 
     def bind(self, data: mujoco.MjData) -> None:
         """Cache numpy views into ``data`` (each MjData attribute access costs ~0.3 us on the hot path)."""
-        site = self.arm.ee_site
+        m, site = self.model, self.arm.ee_site
+        body = int(m.site_bodyid[site])
         self._bound = data
-        self._views = (data.site_xpos[site], data.site_xmat[site], data.qpos, data.qvel,
-                       data.qfrc_bias, data.qfrc_passive)
+        self._views = (data.site_xpos[site], data.site_xmat[site], data.qpos, data.qvel, data.qfrc_bias,
+                       data.qfrc_passive, data.cdof, data.cdof_dot, data.cvel[body],
+                       data.subtree_com[m.body_rootid[body]], data.M)
 
     # -- the hot path -----------------------------------------------------------------------------
     def torque(self, data: mujoco.MjData, goal_pos: np.ndarray, goal_mat: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """Saturated torques (7,) for goal position (3,), goal rotation matrix (9,) and measured h_e (6,)."""
+        if self.backend == "numpy":
+            return self._torque_numpy(data, goal_pos, goal_mat, wrench)
         if data is not self._bound:
             self.bind(data)
-        m, site = self.model, self.arm.ee_site
-        ee_pos, ee_mat, qpos, qvel, bias, passive = self._views
-        mujoco.mj_jacSite(m, data, self._jac[:3], self._jac[3:], site)
-        mujoco.mj_jacDot(m, data, self._jacdot[:3], self._jacdot[3:], ee_pos, m.site_bodyid[site])
-        mujoco.mj_fullM(m, data, self._mass)
-        if self.backend == "numba":
-            g = self.gains
-            self.max_torque_ratio = _impedance_kernel(
-                ee_pos, ee_mat, self._jac, self._jacdot, qpos, qvel,
-                self._mass, bias, passive, goal_pos, goal_mat, wrench,
-                g.kp, g.kd, g.md, self.posture, self.posture_stiffness, self.null_damping,
-                self.pinv_damping2, self.torque_limits, self.tau,
-            )  # fmt: skip
-            return self.tau
-        return self._torque_numpy(data, goal_pos, goal_mat, wrench)
+        m, g = self.model, self.gains
+        ee_pos, ee_mat, qpos, qvel, bias, passive, cdof, cdof_dot, cvel, origin, sparse_m = self._views
+        arm_jacobians(ee_pos, cdof, cdof_dot, cvel, origin, qvel, self._jac, self._jdq)
+        impedance_acceleration(ee_pos, ee_mat, self._jac, self._jdq, qpos, qvel, goal_pos, goal_mat, wrench,
+                               g.kp, g.kd, g.md, self.posture, self.posture_stiffness, self.null_damping,
+                               self.pinv_damping2, self._y)
+        arm_mass_times(sparse_m, m.M_rownnz, m.M_rowadr, m.M_colind, self._y, self._my)
+        self.max_torque_ratio = saturated_torque(self._my, bias, passive, self._jac, wrench, self.torque_limits,
+                                                 self.tau)
+        return self.tau
 
     # -- readable reference implementation -------------------------------------------------------
     def _torque_numpy(self, data, goal_pos, goal_mat, wrench) -> np.ndarray:
-        g, site = self.gains, self.arm.ee_site
+        m, g, site = self.model, self.gains, self.arm.ee_site
+        mujoco.mj_jacSite(m, data, self._jac[:3], self._jac[3:], site)
+        mujoco.mj_jacDot(m, data, self._jacdot[:3], self._jacdot[3:], data.site_xpos[site], m.site_bodyid[site])
+        mujoco.mj_fullM(m, data, self._mass)
         jac = self._jac[:, :N_ARM]
         jacdot = self._jacdot[:, :N_ARM]
         q, qd = data.qpos[:N_ARM], data.qvel[:N_ARM]

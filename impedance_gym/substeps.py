@@ -210,8 +210,6 @@ class SubstepRunner:
         arm, sensor, ctrl = env.arm, env.sensor, env.controller
         noisy = bool(env.joint_noise_std)
         src = dm if noisy else d
-        hand = arm.hand_body
-        fs, ts = sensor._fs, sensor._ts
         self._bound_to = (d, dm)
         self.static = (
             m._address, d._address, src._address, noisy,
@@ -220,16 +218,11 @@ class SubstepRunner:
         ee_body = int(m.site_bodyid[arm.ee_site])
         if _dof_chain(m, ee_body) != list(range(7)):
             raise ValueError("the compiled loop needs the hand's dof chain to be exactly the arm's dofs 0..6")
-        self.src = (
-            src.site_xpos[arm.ee_site], src.site_xmat[arm.ee_site], src.qpos, src.qvel, src.qfrc_bias,
-            src.qfrc_passive, src.cdof, src.cdof_dot, src.cvel[ee_body], src.subtree_com[m.body_rootid[ee_body]],
-            src.M, m.M_rownnz, m.M_rowadr, m.M_colind, np.zeros((6, 7)), np.zeros(6),
-        )  # fmt: skip
-        self.sense = (
-            d.sensordata[fs], d.sensordata[ts], d.site_xmat[arm.ft_site], d.site_xpos[arm.ft_site],
-            d.site_xpos[arm.ee_site], d.xipos[hand], d.ximat[hand], sensor.inertia_diag,
-            d.subtree_com[sensor.root], d.cvel[hand], d.cacc[hand], sensor.mass,
-        )  # fmt: skip
+        # the same views the controller's and the sensor's compiled entry points use, in the loop's order
+        ctrl.bind(src)
+        sensor.bind(d)
+        self.src = (*ctrl._views, m.M_rownnz, m.M_rowadr, m.M_colind, ctrl._jac, ctrl._jdq)
+        self.sense = sensor._views
         self.ctrl_views = (d.ctrl, arm.actuator.astype(np.int64), ctrl.tau)
         self.warnings = (d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
