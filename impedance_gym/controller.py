@@ -41,7 +41,7 @@ import numpy as np
 
 from impedance_gym import se3
 from impedance_gym.jit import HAVE_NUMBA, njit
-from impedance_gym.robot import READY_QPOS, TORQUE_LIMITS, ArmIndices
+from impedance_gym.robot import READY_QPOS, TORQUE_LIMITS, ArmIndices, DataViews
 from impedance_gym.rotations import mat_to_quat
 
 ORIENTATION_MODES = ("quaternion", "euler")
@@ -227,7 +227,7 @@ def arm_mass_times(values, rownnz, rowadr, colind, y, out):
                 out[j] += values[p] * y[i]
 
 
-class ImpedanceController:
+class ImpedanceController(DataViews):
     """Computes saturated joint torques for a desired end-effector pose (see the module docstring).
 
     ``torque(data, ...)`` reads everything from ``data`` (the true MjData, or a second one holding the
@@ -280,33 +280,21 @@ class ImpedanceController:
         self._my = np.zeros(N_ARM)
         self.tau = np.zeros(N_ARM)  # last saturated command
         self.max_torque_ratio = 0.0  # last max |tau_i| / limit_i before saturation
-        self._bound: mujoco.MjData | None = None
 
-    def __getstate__(self):
-        # cached views would be copied as detached arrays: drop them, the copy rebinds on first use
-        state = self.__dict__.copy()
-        state["_bound"] = None
-        state.pop("_views", None)
-        return state
-
-    def bind(self, data: mujoco.MjData) -> None:
-        """Cache numpy views into ``data`` (each MjData attribute access costs ~0.3 us on the hot path)."""
+    def _make_views(self, data: mujoco.MjData) -> tuple:
         m, site = self.model, self.arm.ee_site
         body = int(m.site_bodyid[site])
-        self._bound = data
-        self._views = (data.site_xpos[site], data.site_xmat[site], data.qpos, data.qvel, data.qfrc_bias,
-                       data.qfrc_passive, data.cdof, data.cdof_dot, data.cvel[body],
-                       data.subtree_com[m.body_rootid[body]], data.M)
+        return (data.site_xpos[site], data.site_xmat[site], data.qpos, data.qvel, data.qfrc_bias,
+                data.qfrc_passive, data.cdof, data.cdof_dot, data.cvel[body],
+                data.subtree_com[m.body_rootid[body]], data.M)
 
     # -- the hot path -----------------------------------------------------------------------------
     def torque(self, data: mujoco.MjData, goal_pos: np.ndarray, goal_mat: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """Saturated torques (7,) for goal position (3,), goal rotation matrix (9,) and measured h_e (6,)."""
         if self.backend == "numpy":
             return self._torque_numpy(data, goal_pos, goal_mat, wrench)
-        if data is not self._bound:
-            self.bind(data)
         m, g = self.model, self.gains
-        ee_pos, ee_mat, qpos, qvel, bias, passive, cdof, cdof_dot, cvel, origin, sparse_m = self._views
+        ee_pos, ee_mat, qpos, qvel, bias, passive, cdof, cdof_dot, cvel, origin, sparse_m = self.views(data)
         arm_jacobians(ee_pos, cdof, cdof_dot, cvel, origin, qvel, self._jac, self._jdq)
         impedance_acceleration(ee_pos, ee_mat, self._jac, self._jdq, qpos, qvel, goal_pos, goal_mat, wrench,
                                g.kp, g.kd, g.md, self.posture, self.posture_stiffness, self.null_damping,

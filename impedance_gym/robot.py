@@ -81,3 +81,32 @@ class ArmIndices:
             ft_force_adr=int(model.sensor_adr[f_id]),
             ft_torque_adr=int(model.sensor_adr[t_id]),
         )
+
+
+class DataViews:
+    """Mixin: cache numpy views into one MjData (each MjData attribute access costs ~0.3 us on a hot path).
+
+    Subclasses implement ``_make_views(data) -> tuple``; ``views(data)`` returns the cached tuple, rebuilt
+    when a different MjData is passed. Copies and pickles drop the cache (copied views would be detached
+    arrays) and rebuild it on first use.
+    """
+
+    _bound: mujoco.MjData | None = None
+    _views: tuple = ()
+
+    def _make_views(self, data: mujoco.MjData) -> tuple:
+        raise NotImplementedError
+
+    def bind(self, data: mujoco.MjData) -> tuple:
+        self._views = self._make_views(data)
+        self._bound = data
+        return self._views
+
+    def views(self, data: mujoco.MjData) -> tuple:
+        return self._views if data is self._bound else self.bind(data)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_bound", None)
+        state.pop("_views", None)
+        return state

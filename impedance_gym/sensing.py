@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from impedance_gym.jit import HAVE_NUMBA, njit
-from impedance_gym.robot import ArmIndices
+from impedance_gym.robot import ArmIndices, DataViews
 
 
 @njit(cache=True)
@@ -81,7 +81,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-class WristForceTorqueSensor:
+class WristForceTorqueSensor(DataViews):
     """Compensated wrist F/T sensor; ``measure(data, out)`` writes h_e (6,) at the ee point, world frame."""
 
     def __init__(self, model: mujoco.MjModel, arm: ArmIndices, *, compiled: bool | None = None) -> None:
@@ -89,7 +89,6 @@ class WristForceTorqueSensor:
         self.compiled = HAVE_NUMBA if compiled is None else bool(compiled)
         self._fs = slice(arm.ft_force_adr, arm.ft_force_adr + 3)
         self._ts = slice(arm.ft_torque_adr, arm.ft_torque_adr + 3)
-        self._bound: mujoco.MjData | None = None
         hand = arm.hand_body
         self.mass = float(model.body_mass[hand])
         self.inertia_diag = model.body_inertia[hand].copy()  # principal axes = the ximat frame
@@ -125,23 +124,12 @@ class WristForceTorqueSensor:
         """h_e: wrench the hand exerts on the environment, about the ee point, world frame (noise-free)."""
         if not self.compiled:
             return self.measure_numpy(data, out)
-        if data is not self._bound:
-            self.bind(data)
-        _wrench_kernel(*self._views, out)
+        _wrench_kernel(*self.views(data), out)
         return out
 
-    def __getstate__(self):
-        # cached views would be copied as detached arrays: drop them, the copy rebinds on first use
-        state = self.__dict__.copy()
-        state["_bound"] = None
-        state.pop("_views", None)
-        return state
-
-    def bind(self, data: mujoco.MjData) -> None:
-        """Cache numpy views into ``data`` (each MjData attribute access costs ~0.3 us on the hot path)."""
+    def _make_views(self, data: mujoco.MjData) -> tuple:
         arm, hand = self.arm, self.arm.hand_body
-        self._bound = data
-        self._views = (
+        return (
             data.sensordata[self._fs], data.sensordata[self._ts], data.site_xmat[arm.ft_site],
             data.site_xpos[arm.ft_site], data.site_xpos[arm.ee_site], data.xipos[hand], data.ximat[hand],
             self.inertia_diag, data.subtree_com[self.root], data.cvel[hand], data.cacc[hand], self.mass,

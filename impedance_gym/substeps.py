@@ -219,10 +219,8 @@ class SubstepRunner:
         if _dof_chain(m, ee_body) != list(range(7)):
             raise ValueError("the compiled loop needs the hand's dof chain to be exactly the arm's dofs 0..6")
         # the same views the controller's and the sensor's compiled entry points use, in the loop's order
-        ctrl.bind(src)
-        sensor.bind(d)
-        self.src = (*ctrl._views, m.M_rownnz, m.M_rowadr, m.M_colind, ctrl._jac, ctrl._jdq)
-        self.sense = sensor._views
+        self.src = (*ctrl.views(src), m.M_rownnz, m.M_rowadr, m.M_colind, ctrl._jac, ctrl._jdq)
+        self.sense = sensor.views(d)
         self.ctrl_views = (d.ctrl, arm.actuator.astype(np.int64), ctrl.tau)
         self.warnings = (d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
