@@ -29,6 +29,9 @@ MAX_GOAL_STEP = 0.01  # m per env step at |action| = 1 (goal_delta)
 MAX_GOAL_ROTATION_STEP = 0.05  # rad per env step at |action| = 1
 MAX_GOAL_OFFSET = 0.10  # m: x_d is kept within this distance of the hand
 MAX_GOAL_ANGLE = 0.5  # rad: and within this angle of the hand's orientation
+GOAL_ABSOLUTE_ANGLE = math.pi  # goal_absolute: a[3:6] * pi is a rotation vector from the task's nominal orientation
+GRASP_POSITION_TOLERANCE = 0.01  # m
+GRASP_ANGLE_TOLERANCE = 0.25  # rad
 STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
 # Layout of the observation part every task shares; tasks append theirs (see each task's docstring).
 OBS = {
@@ -154,6 +157,9 @@ class InteractionEnv(gym.Env):
         self._runner: SubstepRunner | None = None
         self.qpos_max = np.zeros(0)
 
+        self._grasp = self._grasp_indices()
+        self._nominal_quat = rot.mat_to_quat(np.ascontiguousarray(self.nominal_goal_rotation()).reshape(9))
+        self.grasped = False
         self.action_space = self._make_action_space()
         self._action_low = self.action_space.low.astype(np.float64)
         self._action_high = self.action_space.high.astype(np.float64)
@@ -169,6 +175,40 @@ class InteractionEnv(gym.Env):
             names = tuple(self.model.camera(i).name for i in range(self.model.ncam))
             raise ValueError(f"camera must be one of {names}, got {camera!r}")
 
+    def _grasp_indices(self) -> tuple[int, int, int] | None:
+        """(handle body, grasp site, weld equality) ids, or None for tasks without grasping."""
+        if not self.grasp_body:
+            return None
+        m = self.model
+        ids = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.grasp_body),
+               mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.grasp_site),
+               mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp"))
+        if min(ids) < 0 or int(m.eq_type[ids[2]]) != int(mujoco.mjtEq.mjEQ_WELD):
+            raise ValueError(f"{self.scene_file} needs body {self.grasp_body!r}, site {self.grasp_site!r} and a "
+                             "weld equality named 'grasp' between 'hand' and that body")
+        return ids
+
+    def _update_grasp(self, command: float) -> None:
+        """Engage the weld at the current relative pose, or release it (see grasp_body)."""
+        if self._grasp is None:
+            return
+        m, d = self.model, self.data
+        body, site, eq = self._grasp
+        if command > 0.0 and not self.grasped:
+            tip, handle = d.site_xpos[self.arm.ee_site], d.site_xpos[site]
+            z_hand, z_handle = d.site_xmat[self.arm.ee_site][2::3], d.site_xmat[site][2::3]
+            angle = math.acos(min(1.0, max(-1.0, float(z_hand @ z_handle))))
+            if math.dist(tip, handle) <= GRASP_POSITION_TOLERANCE and angle <= GRASP_ANGLE_TOLERANCE:
+                hand = self.arm.hand_body
+                r_hand = d.xmat[hand].reshape(3, 3)
+                m.eq_data[eq, 3:6] = r_hand.T @ (d.xpos[body] - d.xpos[hand])  # body2 in body1's frame
+                m.eq_data[eq, 6:10] = rot.mat_to_quat((r_hand.T @ d.xmat[body].reshape(3, 3)).reshape(9))
+                d.eq_active[eq] = 1
+                self.grasped = True
+        elif command <= 0.0 and self.grasped:
+            d.eq_active[eq] = 0
+            self.grasped = False
+
     def _ready_hand_rotation(self) -> np.ndarray:
         scratch = mujoco.MjData(self.model)
         scratch.qpos[self.arm.qpos] = READY_QPOS
@@ -178,7 +218,8 @@ class InteractionEnv(gym.Env):
     # -- spaces -----------------------------------------------------------------------------------
     def _make_action_space(self) -> spaces.Box:
         # goal_delta and goal_absolute (normalised onto the task box): 6-D; variable_impedance adds 6 K_P scales
-        size = 12 if self.action_mode == "variable_impedance" else 6
+        # grasping tasks append one grasp command (> 0: close the hand) as the last element
+        size = (12 if self.action_mode == "variable_impedance" else 6) + (1 if self.grasp_body else 0)
         return spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
 
     # -- task interface (overridden by tasks) -----------------------------------------------------
@@ -187,14 +228,21 @@ class InteractionEnv(gym.Env):
         raise NotImplementedError
 
     def nominal_goal_rotation(self) -> np.ndarray:
-        """Reference orientation for goal_absolute rotation vectors (3x3)."""
-        raise NotImplementedError
+        """Fixed reference orientation (3x3) for goal_absolute rotation vectors: the ready hand orientation."""
+        return self.ready_rotation.copy()
 
     def task_reset(self) -> dict[str, Any]:
         raise NotImplementedError
 
     # qpos addresses whose running maximum over every physics step the env records in ``qpos_max``
     tracked_qpos: np.ndarray = np.zeros(0, dtype=np.int64)
+    # Grasping tasks name the handle body and its grasp frame (a site); the scene holds an inactive weld
+    # equality "grasp" between body "hand" and that body. The grasp is idealised: with the grasp command
+    # on, the weld engages at the current relative pose once the probe tip (site ee) is within
+    # GRASP_POSITION_TOLERANCE of the grasp site and the hand's z axis within GRASP_ANGLE_TOLERANCE of the
+    # site's z axis; with the command off it releases.
+    grasp_body: str | None = None
+    grasp_site: str | None = None
 
     def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
         """(reward, reward terms, task info) after an env step; info must hold 'is_success'."""
@@ -204,7 +252,8 @@ class InteractionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
+        mujoco.mj_resetData(m, d)  # also makes every equality its model default (the grasp weld: off)
+        self.grasped = False
         task_info = self.task_reset()
         d.qpos[self.arm.qpos] = READY_QPOS + self.np_random.uniform(-0.02, 0.02, size=7)
         mujoco.mj_forward(m, d)
@@ -214,7 +263,6 @@ class InteractionEnv(gym.Env):
         self._kp_scale[:] = 1.0
         self.controller.gains = self.base_gains
         self.qpos_max = d.qpos[self.tracked_qpos].copy()
-        self._nominal_quat = rot.mat_to_quat(np.ascontiguousarray(self.nominal_goal_rotation()).reshape(9))
         self.sensor.measure(d, self.wrench)
         self._measured_wrench[:] = self.wrench
         self.peak_force = 0.0
@@ -254,16 +302,18 @@ class InteractionEnv(gym.Env):
 
     # -- goal update ------------------------------------------------------------------------------
     def _apply_action(self, action: np.ndarray) -> None:
+        if self._grasp is not None:
+            self._update_grasp(float(action[-1]))
         if self.action_mode == "variable_impedance":
             lo, hi = STIFFNESS_SCALE_RANGE
-            self._kp_scale[:] = np.exp(np.log(lo) + (action[6:] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
+            self._kp_scale[:] = np.exp(np.log(lo) + (action[6:12] + 1.0) * 0.5 * (np.log(hi) - np.log(lo)))
             self.controller.gains = self.base_gains.scaled_stiffness(self._kp_scale)
         mode = stepmath.GOAL_ABSOLUTE if self.action_mode == "goal_absolute" else stepmath.GOAL_DELTA
         d, site = self.data, self.arm.ee_site
         low, high = self.task_box()
         stepmath.update_goal(mode, action, self.goal_pos, self.goal_mat, d.site_xpos[site], d.site_xmat[site],
                              low, high, self._nominal_quat, MAX_GOAL_STEP, MAX_GOAL_ROTATION_STEP,
-                             MAX_GOAL_OFFSET, MAX_GOAL_ANGLE)
+                             MAX_GOAL_OFFSET, MAX_GOAL_ANGLE, GOAL_ABSOLUTE_ANGLE)
 
     def set_goal(self, pos: np.ndarray, rotation: np.ndarray) -> None:
         """Set x_d, kept inside the task box and within MAX_GOAL_OFFSET / MAX_GOAL_ANGLE of the hand."""
@@ -365,6 +415,7 @@ class InteractionEnv(gym.Env):
             "stiffness_scale": self._kp_scale.copy(),
             "unstable": bool(self.unstable),
             "time": float(self.data.time),
+            "grasped": bool(self.grasped),
         }
         info.update(task_info)
         return info

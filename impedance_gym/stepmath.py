@@ -28,20 +28,20 @@ GOAL_DELTA, GOAL_ABSOLUTE = 0, 1
 @njit(cache=True)
 def update_goal(
     mode, action, goal_pos, goal_mat, hand_pos, hand_mat, low, high, nominal_quat,
-    max_step, max_rotation_step, max_offset, max_angle,
+    max_step, max_rotation_step, max_offset, max_angle, absolute_angle,
 ):  # fmt: skip
     """Apply an action to x_d in place (goal_pos (3,), goal_mat (9,)), then bound it around the hand.
 
     ``mode`` GOAL_DELTA: ``a[:3] * max_step`` added to the position, ``a[3:6] * max_rotation_step`` a
     world-frame rotation vector applied to the orientation. GOAL_ABSOLUTE: ``a[:3]`` in [-1, 1] mapped onto
-    the box [low, high], ``a[3:6] * max_angle`` a rotation vector applied to ``nominal_quat``.
+    the box [low, high], ``a[3:6] * absolute_angle`` a world-frame rotation vector applied to ``nominal_quat``.
     """
     target = np.empty(3)
     rotation = np.empty(3)
     if mode == GOAL_ABSOLUTE:
         for k in range(3):
             target[k] = low[k] + 0.5 * (action[k] + 1.0) * (high[k] - low[k])
-            rotation[k] = max_angle * action[3 + k]
+            rotation[k] = absolute_angle * action[3 + k]
         quat = quat_mul(rotvec_to_quat(rotation), nominal_quat)
     else:
         for k in range(3):

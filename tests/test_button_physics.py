@@ -16,7 +16,7 @@ def settle_against_button(stiffness: float, depth: float, travel: float = 0.02):
     env = gym.make("ButtonPress-v0", stiffness=stiffness, travel=travel, button_pos_range=(0, 0, 0))
     env.reset(seed=0)
     u = env.unwrapped
-    rot = u.nominal_goal_rotation()
+    rot = u.pressing_rotation()
     zero = np.zeros(6)
     for _ in range(60):  # approach: x_d 5 mm above the cap
         u.set_goal(u.button_top - 0.005 * u.button_axis, rot)

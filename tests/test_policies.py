@@ -11,7 +11,7 @@ from impedance_gym.policies import make_policy
 
 def run(policy_name: str, seed: int = 0, **env_kwargs):
     env = gym.make("ButtonPress-v0", **env_kwargs)
-    policy = make_policy(policy_name, env.unwrapped.action_mode)
+    policy = make_policy(policy_name, env)
     obs, info = env.reset(seed=seed)
     phases = set()
     while True:
@@ -50,4 +50,4 @@ def test_moving_goal_with_sensor_noise():
 
 def test_unknown_policy():
     with pytest.raises(ValueError, match="policy must be one of"):
-        make_policy("random")
+        make_policy("random", gym.make("ButtonPress-v0"))

@@ -45,7 +45,7 @@ def test_compiled_loop_tracks_the_button_travel_every_physics_step():
 
     for backend in ("numba", "numpy"):
         env = gym.make("ButtonPress-v0", controller_backend=backend, button_pos_range=(0, 0, 0))
-        policy = make_policy("moving-goal")
+        policy = make_policy("moving-goal", env)
         obs, info = env.reset(seed=0)
         travels = []
         for _ in range(300):

@@ -168,7 +168,7 @@ def make_env_and_policy(env_id: str, policy_name: str, env_kwargs: dict[str, Any
     except (ValueError, TypeError) as exc:  # a kwarg the task rejects, or one it does not take
         raise InvalidConfigError(f"invalid env kwargs for {env_id}: {exc}") from None
     try:
-        policy = make_policy(policy_name, action_mode=env.unwrapped.action_mode)
+        policy = make_policy(policy_name, env)
     except ValueError as exc:
         env.close()
         raise InvalidConfigError(str(exc)) from None

@@ -38,8 +38,8 @@ class ButtonPressEnv(InteractionEnv):
     * ``goal_delta`` (default): ``Box(-1, 1, (6,))``. ``a[:3] * 0.01`` m is added to the goal position,
       ``a[3:] * 0.05`` rad is a world-frame rotation vector applied to the goal orientation.
     * ``goal_absolute``: ``Box(-1, 1, (6,))``: ``a[:3]`` maps linearly onto the goal position in the task
-      box ``x in [0.40, 0.85], y in [-0.30, 0.30], z in [0.60, 1.05]`` (m, world) and ``0.5 a[3:]`` is a
-      rotation vector (rad) applied to the nominal pressing orientation (hand z along the button axis).
+      box ``x in [0.40, 0.85], y in [-0.30, 0.30], z in [0.60, 1.05]`` (m, world) and ``pi a[3:]`` is a
+      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
     * ``variable_impedance``: ``Box(-1, 1, (12,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:]`` scales
       K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
     In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
@@ -151,7 +151,7 @@ class ButtonPressEnv(InteractionEnv):
     def task_box(self) -> tuple[np.ndarray, np.ndarray]:
         return TASK_BOX
 
-    def nominal_goal_rotation(self) -> np.ndarray:
+    def pressing_rotation(self) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the button axis."""
         z_ready = self.ready_rotation[:, 2]
         axis = np.cross(z_ready, self.button_axis)

@@ -1,9 +1,8 @@
-"""Scripted reference policies: the thesis's stationary goal and moving goal (chapter 4).
+"""ButtonPress scripted policies: the thesis's stationary goal and moving goal (§4.3.1, §5.2.1).
 
 They read only the observation (the button's pose and axis, the measured arm state and wrench) and,
 for the torque-limit check, ``info["max_torque_ratio"]`` -- the robot's own commanded torques. They
-never see the button's stiffness. Each policy outputs actions for ``goal_delta`` (default),
-``variable_impedance`` (with K_P left unscaled) or ``goal_absolute``.
+never see the button's stiffness.
 
 ``moving-goal`` (thesis §4.3.1):
 1. pre-press: x_d 2 cm above the cap on the button axis, hand z along the axis; go on once the
@@ -27,10 +26,10 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import MAX_GOAL_ROTATION_STEP, MAX_GOAL_STEP, OBS
-from impedance_gym.tasks.button import BUTTON_OBS, TASK_BOX
+from impedance_gym.env import OBS
+from impedance_gym.policies.base import ScriptedPolicy
+from impedance_gym.tasks.button import BUTTON_OBS
 
-POLICY_NAMES = ("moving-goal", "stationary-goal")
 NOMINAL_TRAVEL = 0.005  # m: what a user "knows" of the button's depth (thesis: 5 mm)
 
 
@@ -55,44 +54,6 @@ class ButtonObservation:
         if angle < 1e-9:
             return self.hand_rot
         return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
-
-
-class ScriptedPolicy:
-    """Base: turns a target goal pose into an action of the env's action mode."""
-
-    name = ""
-
-    def __init__(self, action_mode: str = "goal_delta") -> None:
-        self.action_mode = action_mode
-        self.phase = 0
-
-    def reset(self) -> None:
-        self.phase = 0
-
-    goal_speed = 0.004  # m per env step (0.2 m/s): how fast the scripts move x_d towards a target
-
-    def action_towards(self, ob: ButtonObservation, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        step = pos - ob.goal_pos
-        dist = float(np.linalg.norm(step))
-        if dist > self.goal_speed:
-            step *= self.goal_speed / dist
-        if self.action_mode == "goal_absolute":
-            # the env's nominal orientation already has the hand z along the button axis
-            low, high = TASK_BOX
-            normalised = 2.0 * (ob.goal_pos + step - low) / (high - low) - 1.0
-            return np.concatenate([np.clip(normalised, -1.0, 1.0), np.zeros(3)]).astype(np.float32)
-        dpos = step / MAX_GOAL_STEP
-        drot = se3.so3_log(rot @ ob.goal_rot.T) / MAX_GOAL_ROTATION_STEP
-        # keep the direction: scale each part as a whole into the unit box
-        dpos /= max(1.0, float(np.abs(dpos).max()))
-        drot /= max(1.0, float(np.abs(drot).max()))
-        action = np.concatenate([dpos, drot])
-        if self.action_mode == "variable_impedance":
-            action = np.concatenate([action, np.zeros(6)])  # scale 4**0 = 1: the fixed K_P
-        return action.astype(np.float32)
-
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
-        raise NotImplementedError
 
 
 class StationaryGoalPolicy(ScriptedPolicy):
@@ -160,10 +121,4 @@ class MovingGoalPolicy(ScriptedPolicy):
         return self.action_towards(ob, self.pre_press, self.rot)
 
 
-def make_policy(name: str, action_mode: str = "goal_delta") -> ScriptedPolicy:
-    policies = {p.name: p for p in (MovingGoalPolicy, StationaryGoalPolicy)}
-    if name not in policies:
-        raise ValueError(f"policy must be one of {POLICY_NAMES}, got {name!r}")
-    policy = policies[name](action_mode)
-    policy.reset()
-    return policy
+POLICIES = {"moving-goal": MovingGoalPolicy, "stationary-goal": StationaryGoalPolicy}
