@@ -241,6 +241,10 @@ class InteractionEnv(gym.Env):
     # on, the weld engages at the current relative pose once the probe tip (site ee) is within
     # GRASP_POSITION_TOLERANCE of the grasp site and the hand's z axis within GRASP_ANGLE_TOLERANCE of the
     # site's z axis; with the command off it releases.
+    # The held part must not be rigid in translation: with a rigid constraint the force feedback of the
+    # impedance law iterates with factor I - Lambda/M_d per physics step (the wrench is sampled one step
+    # late), unstable for Lambda > 2 M_d, and Baxter's translational Lambda is 3-11 kg. Scenes give the
+    # grasped part translational compliance, like gripper pads (see assets/knob_turn.xml).
     grasp_body: str | None = None
     grasp_site: str | None = None
 

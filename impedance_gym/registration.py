@@ -7,6 +7,7 @@ import gymnasium
 # id -> (entry point, max_episode_steps)
 _SPECS: dict[str, tuple[str, int]] = {
     "ButtonPress-v0": ("impedance_gym.tasks.button:ButtonPressEnv", 300),
+    "KnobTurn-v0": ("impedance_gym.tasks.knob:KnobTurnEnv", 400),
 }
 ENV_IDS: tuple[str, ...] = tuple(_SPECS)
 

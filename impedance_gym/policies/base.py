@@ -33,6 +33,12 @@ class ScriptedPolicy:
 
     def action_towards(self, ob, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Move x_d towards (pos, rot) at ``goal_speed``; ``ob`` has world-frame goal_pos, goal_rot."""
+        if self.action_mode == "goal_absolute":
+            # an absolute goal could jump; turn it no faster than goal_delta could (0.05 rad per step)
+            delta = se3.so3_log(rot @ ob.goal_rot.T)
+            angle = float(np.linalg.norm(delta))
+            if angle > MAX_GOAL_ROTATION_STEP:
+                rot = se3.so3_exp(delta * (MAX_GOAL_ROTATION_STEP / angle)) @ ob.goal_rot
         step = pos - ob.goal_pos
         dist = float(np.linalg.norm(step))
         if dist > self.goal_speed:

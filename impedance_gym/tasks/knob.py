@@ -1,0 +1,258 @@
+"""KnobTurn-v0: grasp a spring-loaded spherical door knob and turn it to the end of its range."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from impedance_gym import se3
+from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.rewards import tolerance
+
+KNOB_NOMINAL_POS = np.array([0.60, 0.25, 0.90])  # world position of the knob centre
+KNOB_NOMINAL_AXIS = np.array([0.0, 1.0, 0.0])  # knob axis, into the panel (thesis: parallel to world y)
+KNOB_RADIUS = 0.025  # m: the grasp point is the knob's front on the axis, this far from the centre
+TASK_BOX = (np.array([0.35, -0.10, 0.65]), np.array([0.85, 0.40, 1.10]))  # goal positions, world (m)
+TURNED_FRACTION = 0.95  # success: knob angle >= 95 % of its range while grasped
+MAX_KNOB_YAW = 0.5  # rad: largest allowed knob_yaw_range
+MAX_KNOB_ANGLE = 2.5  # rad: largest allowed max_angle
+
+# task part of the observation, after the shared part (impedance_gym.env.OBS)
+KNOB_OBS = {
+    "grasp_rel_pos": slice(39, 42),
+    "knob_rel_pos": slice(42, 45),
+    "knob_rel_axis": slice(45, 48),
+    "knob_angle": 48,
+    "grasped": 49,
+}
+
+
+def _base_quat(axis_yaw: float) -> np.ndarray:
+    """knob_base orientation: its z axis turned onto world +y, then the whole frame yawed about world z."""
+    tilt = se3.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), -0.5 * math.pi)
+    return se3.quat_mul(se3.quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), axis_yaw), tilt)
+
+
+class KnobTurnEnv(InteractionEnv):
+    """Grasp and turn a spring-loaded spherical door knob with a Baxter arm under fixed-stiffness impedance control.
+
+    ## Description
+    A 7-DOF Baxter arm (torque-controlled, peak torques 50/15 N m) stands next to a vertical panel with a
+    spherical door knob (thesis §4.3.2, §5.2.2: 5 cm diameter, rotation range 1.4 rad, torsional spring
+    10 N m/rad, knob axis parallel to world y). Every physics step (1 ms) applies the task-space impedance
+    law with K_P = 150, K_D = 22.5, M_d = 1 on all six axes (:mod:`impedance_gym.controller`); with the
+    quaternion orientation error the rotational stiffness is 150 N m/rad for small angles. The policy
+    never changes the stiffness (except in the ``variable_impedance`` comparison mode): it moves the
+    desired pose x_d and commands the grasp. The knob's stiffness is hidden from the observation and
+    reported in ``info["env_stiffness"]``.
+
+    The knob centre is at (0.60, 0.25, 0.90) m (world) plus the ``knob_pos_range`` offset; its axis points
+    into the panel (world +y, yawed about world z by up to ``knob_yaw_range``); the knob turns about the
+    axis in the right-hand sense, from 0 (spring at rest) to its end stop at ``max_angle``. Turning it is
+    wrist roll: with the hand's z axis along the knob axis (the w2 axis) and the probe tip on it, the
+    spring torque k theta loads joint w2 (15 N m peak) one to one, so success needs
+    k * 0.95 * max_angle < 15 N m: k < 11.3 N m/rad at the default 1.4 rad range. A stiffer knob cannot be
+    turned to success by this arm (the ``moving-goal`` script succeeds up to 10.5 N m/rad, where it keeps
+    3 % torque margin).
+
+    Grasping is idealised (shared with the other grasping tasks, see ``InteractionEnv.grasp_body``): the
+    scene holds an inactive weld equality ``grasp`` between the hand and the knob's grip body
+    ``knob_grip``. With the grasp command (the last action element) > 0 the weld engages, at the current
+    relative pose, as soon as the probe tip (site ``ee``) is within 1 cm of the grasp site ``knob_grasp``
+    (the knob's front point on its axis) and the hand's z axis within 0.25 rad of the knob axis (the
+    site's z axis); with the command <= 0 it releases. There are no contacts: the knob is only moved
+    through the weld. ``info["grasped"]`` (and observation element 49) tells whether the weld is on.
+
+    The grasp is compliant in translation: ``knob_grip`` (20 g, gravity-compensated) sits on the knob on
+    three slide springs of 3,000 N/m (the gripper pads' give), rotation is transmitted rigidly. A weld
+    that is rigid in translation makes the closed loop unstable: with the hand held, the force feedback of
+    the impedance law (``J^T h_e`` and ``-M_d^-1 h_e``) iterates the constraint force with the factor
+    ``I - Lambda M_d^-1`` per physics step, and the arm's translational operational-space inertia Lambda
+    (3.4 - 10.9 kg at the grasp pose) exceeds 2 M_d = 2 kg. The rotational Lambda (< 0.7 kg m^2) is
+    below 2 M_d, so the knob hinge and its end stop can stay rigid.
+
+    ## Action Space
+    The shared 6 (or 12) goal elements plus the grasp command, always last:
+    * ``goal_delta`` (default): ``Box(-1, 1, (7,))``. ``a[:3] * 0.01`` m is added to the goal position,
+      ``a[3:6] * 0.05`` rad is a world-frame rotation vector applied to the goal orientation.
+    * ``goal_absolute``: ``Box(-1, 1, (7,))``: ``a[:3]`` maps linearly onto the goal position in the task
+      box ``x in [0.35, 0.85], y in [-0.10, 0.40], z in [0.65, 1.10]`` (m, world) and ``pi a[3:6]`` is a
+      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
+    * ``variable_impedance``: ``Box(-1, 1, (13,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales
+      K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
+    * the last element is the grasp command: > 0 close (grasp), <= 0 open (release).
+    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (50,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``); the
+    knob's pose is what a robot knows of the scene (e.g. from vision), its angle what it sees of the knob:
+
+    | index | content | unit / frame |
+    |---|---|---|
+    | 0-6 | joint positions s0, s1, e0, e1, w0, w1, w2 | rad |
+    | 7-13 | joint velocities | rad/s |
+    | 14-16 | hand (probe tip) position | m, world |
+    | 17-20 | hand orientation quaternion (w, x, y, z) | world |
+    | 21-23 | hand linear velocity | m/s, world |
+    | 24-26 | hand angular velocity | rad/s, world |
+    | 27-29 | x_d position relative to the hand | m, hand frame |
+    | 30-32 | x_d orientation relative to the hand (rotation vector) | rad, hand frame |
+    | 33-38 | measured wrench h_e (force, moment about the probe tip) the hand exerts | N, N m, world |
+    | 39-41 | grasp point (knob front on the axis) relative to the hand | m, hand frame |
+    | 42-44 | knob centre relative to the hand | m, hand frame |
+    | 45-47 | knob axis (into the panel; positive turns are right-handed about it) | unit vector, hand frame |
+    | 48 | knob angle | rad |
+    | 49 | grasped (weld on) | 0 or 1 |
+
+    ## Rewards
+    ``dense`` (default): ``reach + grasp + 4 turn + 10 success - ctrl`` with
+    ``reach = tolerance(|tip - grasp point|, (0, 5 mm), margin 0.2 m)``, ``grasp`` = 1 while grasped,
+    ``turn`` = knob angle / range (0 unless grasped), ``success`` = 1 on the success step and
+    ``ctrl = max(0, max_torque_ratio - 0.8)``; each term is in ``info["reward_<term>"]``.
+    ``sparse``: 1 on the success step, else 0.
+
+    ## Success (``info["is_success"]``)
+    The knob angle is at least 95 % of its range while the knob is grasped, at the end of an env step.
+    The episode terminates on success.
+
+    ## Starting State
+    Arm at a ready posture (hand 0.61 m in front of the mount, 0.87 m high, pointing down) plus
+    U(-0.02, 0.02) rad per joint, at rest; x_d = the hand's pose; knob at 0 rad, not grasped. Knob
+    stiffness and pose sampled from the kwargs.
+
+    ## Episode End
+    Terminated on success; truncated after 400 steps (8 s at 50 Hz, the registered ``max_episode_steps``),
+    or at once if the physics becomes unstable (NaN/Inf or a MuJoCo bad-qacc warning), then with
+    ``info["unstable"] = True`` and the last finite observation.
+
+    ## Arguments
+    | kwarg | default | meaning |
+    |---|---|---|
+    | ``stiffness`` | 10.0 | torsional spring, N m/rad; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``damping`` | 0.05 | knob damping, N m s/rad |
+    | ``max_angle`` | 1.4 | rotation range (end stop), rad (0 < max_angle <= 2.5) |
+    | ``knob_pos_range`` | (0.03, 0.02, 0.03) | half-widths (m) of the uniform offset of the knob centre |
+    | ``knob_yaw_range`` | 0.0 | max yaw (rad, <= 0.5) of the knob axis about world z, uniform +- |
+    | ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |
+    | ``reward_type`` | "dense" | "dense" or "sparse" |
+    | ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |
+    | ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |
+    | ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |
+    | ``controller_backend`` | None | "numba" (default if installed) or "numpy" |
+    | ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |
+    | ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    scene_file = "knob_turn.xml"
+    task_obs_size = 11
+    grasp_body = "knob_grip"
+    grasp_site = "knob_grasp"
+
+    def __init__(
+        self,
+        stiffness: float | tuple[float, float] = 10.0,
+        damping: float = 0.05,
+        max_angle: float = 1.4,
+        knob_pos_range: tuple[float, float, float] = (0.03, 0.02, 0.03),
+        knob_yaw_range: float = 0.0,
+        **kwargs: Any,
+    ) -> None:
+        self.stiffness_range = check_range("stiffness", stiffness)
+        self.knob_damping = check_nonnegative("damping", damping)
+        self.max_angle = check_nonnegative("max_angle", max_angle, positive=True)
+        if self.max_angle > MAX_KNOB_ANGLE:
+            raise ValueError(f"max_angle must be in (0, {MAX_KNOB_ANGLE}] rad, got {max_angle!r}")
+        self.knob_pos_range = check_vector("knob_pos_range", knob_pos_range, 3)
+        if np.any(self.knob_pos_range > 0.1):
+            raise ValueError(f"knob_pos_range must be at most 0.1 m per axis, got {knob_pos_range!r}")
+        self.knob_yaw_range = check_nonnegative("knob_yaw_range", knob_yaw_range)
+        if self.knob_yaw_range > MAX_KNOB_YAW:
+            raise ValueError(f"knob_yaw_range must be in [0, {MAX_KNOB_YAW}] rad, got {knob_yaw_range!r}")
+        super().__init__(**kwargs)
+        m = self.model
+        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "knob_hinge")
+        self._qadr = int(m.jnt_qposadr[self._joint])
+        self._dof = int(m.jnt_dofadr[self._joint])
+        self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "knob_base")
+        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the knob angle
+        self.env_stiffness = self.stiffness_range[0]
+        self._place_knob(KNOB_NOMINAL_POS.copy(), KNOB_NOMINAL_AXIS.copy())
+
+    # -- geometry the policy may know -------------------------------------------------------------
+    def _place_knob(self, centre: np.ndarray, axis: np.ndarray) -> None:
+        self.knob_centre = centre
+        self.knob_axis = axis  # into the panel, world
+        self.grasp_point = centre - KNOB_RADIUS * axis  # the knob's front on the axis (site knob_grasp)
+
+    @property
+    def knob_angle(self) -> float:
+        return float(self.data.qpos[self._qadr])
+
+    @property
+    def max_knob_angle(self) -> float:
+        """The largest knob angle seen at any physics step of the episode."""
+        return float(self.qpos_max[0])
+
+    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return TASK_BOX
+
+    def grasping_rotation(self) -> np.ndarray:
+        """The ready hand orientation, turned the least so that its z axis lies along the knob axis."""
+        z_ready = self.ready_rotation[:, 2]
+        axis = np.cross(z_ready, self.knob_axis)
+        angle = float(np.arctan2(np.linalg.norm(axis), z_ready @ self.knob_axis))
+        return se3.so3_exp(axis / np.linalg.norm(axis) * angle) @ self.ready_rotation
+
+    # -- task hooks -------------------------------------------------------------------------------
+    def task_reset(self) -> dict[str, Any]:
+        m, rng = self.model, self.np_random
+        low, high = self.stiffness_range
+        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        m.jnt_stiffness[self._joint] = self.env_stiffness
+        m.dof_damping[self._dof] = self.knob_damping
+        m.jnt_range[self._joint] = (0.0, self.max_angle)
+        centre = KNOB_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.knob_pos_range
+        yaw = float(rng.uniform(-self.knob_yaw_range, self.knob_yaw_range)) if self.knob_yaw_range else 0.0
+        quat = _base_quat(yaw)
+        m.body_pos[self._base] = centre
+        m.body_quat[self._base] = quat
+        self._place_knob(centre, se3.quat_to_matrix(quat)[:, 2])
+        return {"env_stiffness": self.env_stiffness}
+
+    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.task_obs_size)
+        obs[0:3] = hand_rot.T @ (self.grasp_point - hand_pos)
+        obs[3:6] = hand_rot.T @ (self.knob_centre - hand_pos)
+        obs[6:9] = hand_rot.T @ self.knob_axis
+        obs[9] = self.knob_angle
+        obs[10] = float(self.grasped)
+        return obs
+
+    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+        angle = self.knob_angle
+        success = self.grasped and angle >= TURNED_FRACTION * self.max_angle
+        tip = self.data.site_xpos[self.arm.ee_site]
+        terms = {
+            "reach": tolerance(math.dist(tip, self.grasp_point), (0.0, 0.005), 0.2),
+            "grasp": float(self.grasped),
+            "turn": min(max(angle / self.max_angle, 0.0), 1.0) if self.grasped else 0.0,
+            "success": float(success),
+            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
+        }
+        reward = terms["reach"] + terms["grasp"] + 4 * terms["turn"] + 10 * terms["success"] - terms["ctrl"]
+        info = {
+            "is_success": bool(success),
+            "env_stiffness": self.env_stiffness,
+            "knob_angle": angle,
+            "knob_max_angle": self.max_knob_angle,
+            "knob_centre": self.knob_centre.copy(),
+            "knob_axis": self.knob_axis.copy(),
+        }
+        return reward, terms, info
