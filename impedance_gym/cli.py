@@ -12,9 +12,42 @@ import time
 from pathlib import Path
 from typing import Any
 
-DEMO_STIFFNESSES = (200.0, 400.0)  # N/m
 DEMO_POLICIES = ("stationary-goal", "moving-goal")
-DEMO_FIGURE = "button_press_demo.png"
+# task -> the thesis experiment the demo reproduces (chapter 5), one recorded episode per stiffness x policy
+DEMO_TASKS: dict[str, dict[str, Any]] = {
+    "button": {"env_id": "ButtonPress-v0", "stiffnesses": (200.0, 400.0), "unit": "N/m", "section": "5.2.1",
+               "kwargs": {"button_pos_range": (0.0, 0.0, 0.0)}, "figure": "button_press_demo.png",
+               "phases": {2: "press starts", 3: "retract starts"}},
+    "knob": {"env_id": "KnobTurn-v0", "stiffnesses": (10.0,), "unit": "N m/rad", "section": "5.2.2",
+             "kwargs": {"knob_pos_range": (0.0, 0.0, 0.0)}, "figure": "knob_turn_demo.png",
+             "phases": {2: "turn starts (grasped)", 3: "pull back starts"}},
+    "door": {"env_id": "DoorOpen-v0", "stiffnesses": (10.0,), "unit": "N m/rad", "section": "5.2.3",
+             "kwargs": {}, "figure": "door_open_demo.png",
+             "phases": {2: "opening starts (grasped)", 3: "phase 3"}},
+}  # fmt: skip
+DEMO_FIGURE = DEMO_TASKS["button"]["figure"]
+
+
+def _progress(env, trace: dict[str, Any]) -> tuple[str, float, float, str]:
+    """(what, reached, needed, unit) of the task's progress measure; adds row-1 series to ``trace``."""
+    import numpy as np
+
+    u = env.unwrapped
+    if hasattr(u, "button_top"):
+        # + = away from the button, 0 = the cap top at rest, -travel = the end of travel
+        trace["axis_hand"] = -(trace["hand_pos"] - u.button_top) @ u.button_axis
+        trace["axis_goal"] = -(trace["goal_pos"] - u.button_top) @ u.button_axis
+        trace["axis_limit"] = np.float64(u.travel)
+        return "max travel", 1e3 * float(trace["button_max_travel"][-1]), 1e3 * u.travel, "mm"
+    if "knob_angle" in trace:
+        trace["task_angle"] = trace["knob_angle"]
+        needed = 0.95 * u.max_angle
+        trace["task_angle_target"] = np.float64(needed)
+        return "max knob angle", float(np.degrees(np.max(trace["knob_angle"]))), float(np.degrees(needed)), "deg"
+    trace["task_angle"] = trace["door_angle"]
+    trace["task_angle_target"] = np.float64(u.target_angle)
+    return ("max door angle", float(np.degrees(np.max(trace["door_angle"]))), float(np.degrees(u.target_angle)),
+            "deg")
 
 
 def _fmt(value: Any, spec: str = ".2f", none: str = "-") -> str:
@@ -77,75 +110,68 @@ def _cmd_evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     return 0
 
 
-def _run_demo(out_dir: Path, seed: int) -> tuple[list[dict[str, Any]], dict[str, dict], Path]:
-    """The four recorded ButtonPress-v0 episodes and the figure; returns table rows, traces and the PNG path."""
-    import numpy as np
-
+def _run_demo(
+    out_dir: Path, seed: int, task: str = "button"
+) -> tuple[list[dict[str, Any]], dict[str, dict], Path]:
+    """The recorded episodes of one task's demo and its figure; returns table rows, traces and the PNG path."""
     from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
     from impedance_gym.evaluation.plots import thesis_figure
 
+    spec = DEMO_TASKS[task]
     rows, traces = [], {}
-    kp = None
-    for stiffness in DEMO_STIFFNESSES:
+    for stiffness in spec["stiffnesses"]:
         for policy_name in DEMO_POLICIES:
-            kwargs = {"stiffness": stiffness, "button_pos_range": (0.0, 0.0, 0.0)}
-            env, policy = make_env_and_policy("ButtonPress-v0", policy_name, kwargs)
+            env, policy = make_env_and_policy(spec["env_id"], policy_name, {"stiffness": stiffness, **spec["kwargs"]})
             try:
                 result = run_episode(env, policy, seed, record=True)
-                button = env.unwrapped
-                kp = float(button.base_gains.kp[0])
                 trace = dict(result.trace)
-                # + = away from the button, 0 = the cap top at rest, -travel = the end of travel
-                trace["axis_hand"] = -(trace["hand_pos"] - button.button_top) @ button.button_axis
-                trace["axis_goal"] = -(trace["goal_pos"] - button.button_top) @ button.button_axis
-                trace["axis_limit"] = np.float64(button.travel)
-                travel = float(button.travel)
+                what, reached, needed, unit = _progress(env, trace)
+                kp = float(env.unwrapped.base_gains.kp[0])
             finally:
                 env.close()
-            traces[f"{policy_name.split('-')[0]} goal, {stiffness:.0f} N/m"] = trace
+            traces[f"{policy_name.split('-')[0]} goal, {stiffness:g} {spec['unit']}"] = trace
             rows.append({
-                "policy": policy_name,
-                "stiffness": stiffness,
-                "success": result.is_success,
-                "max_travel_mm": 1e3 * float(trace["button_max_travel"][-1]),
-                "travel_mm": 1e3 * travel,
-                "peak_force": result.peak_force,
-                "max_torque_ratio": result.max_torque_ratio,
+                "policy": policy_name, "stiffness": stiffness, "success": result.is_success,
+                "progress": what, "reached": reached, "needed": needed, "progress_unit": unit,
+                "peak_force": result.peak_force, "max_torque_ratio": result.max_torque_ratio,
                 "time_to_success": result.time_to_success,
             })  # fmt: skip
-    title = (f"ButtonPress-v0: stationary vs moving goal pose (fixed $K_P$ = {kp:.0f} N/m, "
-             f"button travel {travel * 1e3:.0f} mm, seed {seed})")  # fmt: skip
-    png = thesis_figure(traces, out_dir / DEMO_FIGURE, title)
+    title = (f"{spec['env_id']}: stationary vs moving goal pose (fixed $K_P$ = {kp:.0f} on every axis, "
+             f"seed {seed}; thesis §{spec['section']})")  # fmt: skip
+    png = thesis_figure(traces, out_dir / spec["figure"], title, phase_labels=spec["phases"])
     return rows, traces, png
 
 
-def _verdict(rows: list[dict[str, Any]]) -> str:
+def _verdict(rows: list[dict[str, Any]], section: str = "5.2.1") -> str:
     stationary = [r for r in rows if r["policy"] == "stationary-goal"]
     moving = [r for r in rows if r["policy"] == "moving-goal"]
     s_fail = not any(r["success"] for r in stationary)
     m_ok = all(r["success"] for r in moving)
-    s_travel = ", ".join(f"{r['max_travel_mm']:.1f}" for r in stationary)
+    reached = ", ".join(f"{r['reached']:.1f}" for r in stationary)
     if s_fail and m_ok:
-        return (f"Verdict: matches the thesis (§5.2.1) -- the stationary goal stalls short of the end of travel "
-                f"({s_travel} of {stationary[0]['travel_mm']:.0f} mm) and fails; the moving goal presses and "
-                f"releases the button at every stiffness.")  # fmt: skip
-    wrong = [f"{r['policy']} @ {r['stiffness']:.0f} N/m {'succeeded' if r['success'] else 'failed'}"
+        first = stationary[0]
+        return (f"Verdict: matches the thesis (§{section}) -- the stationary goal stalls short of its target "
+                f"({first['progress']} {reached} of {first['needed']:.1f} {first['progress_unit']}) and fails; "
+                "the moving goal succeeds at every stiffness.")  # fmt: skip
+    wrong = [f"{r['policy']} @ {r['stiffness']:g} {'succeeded' if r['success'] else 'failed'}"
              for r in rows if r["success"] != (r["policy"] == "moving-goal")]  # fmt: skip
     return "Verdict: DIFFERS from the thesis (stationary should fail, moving should succeed): " + "; ".join(wrong)
 
 
 def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     start = time.perf_counter()
-    rows, _, png = _run_demo(Path(args.out), args.seed)
-    headers = ["policy", "stiffness (N/m)", "success", "max travel (mm)", "peak force (N)", "max torque ratio",
-               "time to success (s)"]  # fmt: skip
-    table = [[r["policy"], f"{r['stiffness']:.0f}", "yes" if r["success"] else "no",
-              f"{r['max_travel_mm']:.2f} / {r['travel_mm']:.0f}", f"{r['peak_force']:.2f}",
+    spec = DEMO_TASKS[args.task]
+    rows, _, png = _run_demo(Path(args.out), args.seed, args.task)
+    what, unit = rows[0]["progress"], rows[0]["progress_unit"]
+    headers = ["policy", f"stiffness ({spec['unit']})", "success", f"{what} ({unit})", "peak force (N)",
+               "max torque ratio", "time to success (s)"]  # fmt: skip
+    table = [[r["policy"], f"{r['stiffness']:g}", "yes" if r["success"] else "no",
+              f"{r['reached']:.2f} / {r['needed']:.2f}", f"{r['peak_force']:.2f}",
               f"{r['max_torque_ratio']:.3f}", _fmt(r["time_to_success"])] for r in rows]  # fmt: skip
-    print("ButtonPress-v0, one episode each, button at its nominal pose (button_pos_range = 0)\n")
+    print(f"{spec['env_id']}, one episode each, task at its nominal pose\n")
     print(_table(headers, table))
     print()
-    print(_verdict(rows))
+    print(_verdict(rows, spec["section"]))
     print(f"Figure: {png}")
     print(f"({time.perf_counter() - start:.1f} s)")
     return 0
@@ -188,9 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr, on a TTY)")
     ev.set_defaults(func=_cmd_evaluate, subparser=ev)
 
-    demo = sub.add_parser("demo", help="stationary vs moving goal on ButtonPress-v0 (thesis ch. 5), with a figure",
-                          description="Stationary vs moving goal pose on ButtonPress-v0 at 200 and 400 N/m: "
-                          "a table, a verdict against the thesis and a figure.")  # fmt: skip
+    demo = sub.add_parser("demo", help="stationary vs moving goal (thesis ch. 5), with a figure",
+                          description="Stationary vs moving goal pose, as in the thesis's chapter 5 (default: "
+                          "ButtonPress-v0 at 200 and 400 N/m): a table, a verdict against the thesis and a "
+                          "figure.")  # fmt: skip
+    demo.add_argument("--task", choices=tuple(DEMO_TASKS), default="button",
+                      help="which experiment (default: button; knob: KnobTurn-v0, door: DoorOpen-v0)")  # fmt: skip
     demo.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default: ./demo_out)")
     demo.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
     demo.set_defaults(func=_cmd_demo, subparser=demo)

@@ -128,3 +128,12 @@ def test_no_command_is_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
         main([])
     assert exc.value.code == 2
+
+
+def test_demo_knob_task(tmp_path, capsys):
+    from impedance_gym.cli import main
+
+    assert main(["demo", "--task", "knob", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "KnobTurn-v0" in out and "matches the thesis" in out
+    assert (tmp_path / "knob_turn_demo.png").stat().st_size > 10_000

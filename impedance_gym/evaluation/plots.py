@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-PHASE_COLOURS = {2: ("tab:red", "press starts"), 3: ("tab:blue", "retract starts")}
+PHASE_COLOURS = {2: "tab:red", 3: "tab:blue"}
+DEFAULT_PHASE_LABELS = {2: "press starts", 3: "retract starts"}
 JOINT_NAMES = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
 
 
@@ -28,6 +29,7 @@ def thesis_figure(
     title: str,
     *,
     dpi: int = 110,
+    phase_labels: Mapping[int, str] | None = None,
 ) -> Path:
     """Save a grid figure (one column per labelled trace, from :func:`run_episode` with ``record=True``).
 
@@ -35,8 +37,11 @@ def thesis_figure(
     lines mark the start of phase 2 (red) and phase 3 (blue). Row 1 shows the hand and the goal x_d
     along the task axis relative to a reference if the trace has ``axis_hand`` / ``axis_goal`` (m; an
     optional ``axis_limit`` scalar, m, is drawn as a dotted line and ``button_travel`` as the cap's
-    position), else the position error |x_d - x_e| (mm). Returns the path of the PNG.
+    position), or a task angle if the trace has ``task_angle`` (rad; optional ``task_angle_target`` scalar,
+    drawn dotted), else the position error |x_d - x_e| (mm). ``phase_labels`` names phases 2 and 3 in the
+    legend (default: the button's "press starts" / "retract starts"). Returns the path of the PNG.
     """
+    phase_labels = dict(DEFAULT_PHASE_LABELS if phase_labels is None else phase_labels)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -52,6 +57,7 @@ def thesis_figure(
     force_max = max(max(float(np.linalg.norm(np.asarray(tr["ee_wrench"])[:, :3], axis=1).max()),
                         float(np.max(tr.get("peak_force", 0.0)))) for tr in traces.values())  # fmt: skip
     along_axis = all("axis_hand" in tr for tr in traces.values())
+    angles = not along_axis and all("task_angle" in tr for tr in traces.values())
     if along_axis:  # common, zoomed limits so that the columns compare at a glance
         lows = [min(np.min(tr["axis_goal"]), np.min(tr["axis_hand"]), -float(tr.get("axis_limit", 0.0)))
                 for tr in traces.values()]  # fmt: skip
@@ -76,6 +82,13 @@ def thesis_figure(
             ax_pos.set_ylim(*pos_ylim)
             if col == 0:
                 ax_pos.set_ylabel("position along press axis\nrel. to cap top (mm)")
+        elif angles:
+            ax_pos.plot(t, np.degrees(np.asarray(tr["task_angle"])), color="k", lw=1.3, label="task angle")
+            if "task_angle_target" in tr:
+                ax_pos.axhline(np.degrees(float(tr["task_angle_target"])), color="0.4", lw=0.9, ls=":",
+                               label="success threshold")  # fmt: skip
+            if col == 0:
+                ax_pos.set_ylabel("angle (deg)")
         else:
             err = np.linalg.norm(np.asarray(tr["goal_pos"]) - np.asarray(tr["hand_pos"]), axis=1)
             ax_pos.plot(t, 1e3 * err, color="k", lw=1.4, label=r"$|x_d - x_e|$")
@@ -109,7 +122,7 @@ def thesis_figure(
 
         for ax in (ax_pos, ax_force, ax_tau):
             for p, t_start in starts.items():
-                ax.axvline(t_start, color=PHASE_COLOURS[p][0], lw=1.0, ls="--", alpha=0.8)
+                ax.axvline(t_start, color=PHASE_COLOURS[p], lw=1.0, ls="--", alpha=0.8)
             ax.grid(True, alpha=0.3, lw=0.5)
             ax.set_xlim(0.0, t_max)
         if col > 0:
@@ -119,9 +132,9 @@ def thesis_figure(
 
     # one legend per row, right of the last column; the phase markers go with the position row
     handles, labels = axes[0, -1].get_legend_handles_labels()
-    for phase, (colour, text) in PHASE_COLOURS.items():
+    for phase, colour in PHASE_COLOURS.items():
         handles.append(Line2D([], [], color=colour, ls="--", lw=1.0))
-        labels.append(f"{text} (phase {phase})")
+        labels.append(f"{phase_labels.get(phase, 'phase')} (phase {phase})")
     legend_kw = {"loc": "upper left", "bbox_to_anchor": (1.03, 1.0), "fontsize": 8, "frameon": False}
     axes[0, -1].legend(handles, labels, **legend_kw)
     axes[1, -1].legend(**legend_kw)
