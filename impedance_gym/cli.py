@@ -22,8 +22,8 @@ DEMO_TASKS: dict[str, dict[str, Any]] = {
              "kwargs": {"knob_pos_range": (0.0, 0.0, 0.0)}, "figure": "knob_turn_demo.png",
              "phases": {2: "turn starts (grasped)", 3: "pull back starts"}},
     "door": {"env_id": "DoorOpen-v0", "stiffnesses": (10.0,), "unit": "N m/rad", "section": "5.2.3",
-             "kwargs": {}, "figure": "door_open_demo.png",
-             "phases": {2: "opening starts (grasped)", 3: "phase 3"}},
+             "kwargs": {"door_pos_range": (0.0, 0.0, 0.0)}, "figure": "door_open_demo.png",
+             "phases": {2: "grasp approach", 3: "opening starts (grasped)"}},
 }  # fmt: skip
 DEMO_FIGURE = DEMO_TASKS["button"]["figure"]
 

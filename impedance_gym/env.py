@@ -201,7 +201,9 @@ class InteractionEnv(gym.Env):
             if math.dist(tip, handle) <= GRASP_POSITION_TOLERANCE and angle <= GRASP_ANGLE_TOLERANCE:
                 hand = self.arm.hand_body
                 r_hand = d.xmat[hand].reshape(3, 3)
-                m.eq_data[eq, 3:6] = r_hand.T @ (d.xpos[body] - d.xpos[hand])  # body2 in body1's frame
+                # MuJoCo's weld: eq_data[3:6] is the weld point (body2's anchor, eq_data[0:3]) in body1's frame
+                anchor = d.xpos[body] + d.xmat[body].reshape(3, 3) @ m.eq_data[eq, 0:3]
+                m.eq_data[eq, 3:6] = r_hand.T @ (anchor - d.xpos[hand])
                 m.eq_data[eq, 6:10] = rot.mat_to_quat((r_hand.T @ d.xmat[body].reshape(3, 3)).reshape(9))
                 d.eq_active[eq] = 1
                 self.grasped = True

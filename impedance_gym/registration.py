@@ -8,6 +8,7 @@ import gymnasium
 _SPECS: dict[str, tuple[str, int]] = {
     "ButtonPress-v0": ("impedance_gym.tasks.button:ButtonPressEnv", 300),
     "KnobTurn-v0": ("impedance_gym.tasks.knob:KnobTurnEnv", 400),
+    "DoorOpen-v0": ("impedance_gym.tasks.door:DoorOpenEnv", 500),
 }
 ENV_IDS: tuple[str, ...] = tuple(_SPECS)
 

@@ -58,6 +58,10 @@ def thesis_figure(
                         float(np.max(tr.get("peak_force", 0.0)))) for tr in traces.values())  # fmt: skip
     along_axis = all("axis_hand" in tr for tr in traces.values())
     angles = not along_axis and all("task_angle" in tr for tr in traces.values())
+    if angles:  # one scale for every column
+        top = max(max(float(np.max(tr["task_angle"])), float(tr.get("task_angle_target", 0.0)))
+                  for tr in traces.values())  # fmt: skip
+        angle_ylim = (-0.05 * np.degrees(top), 1.1 * np.degrees(top) + 1e-9)
     if along_axis:  # common, zoomed limits so that the columns compare at a glance
         lows = [min(np.min(tr["axis_goal"]), np.min(tr["axis_hand"]), -float(tr.get("axis_limit", 0.0)))
                 for tr in traces.values()]  # fmt: skip
@@ -87,6 +91,7 @@ def thesis_figure(
             if "task_angle_target" in tr:
                 ax_pos.axhline(np.degrees(float(tr["task_angle_target"])), color="0.4", lw=0.9, ls=":",
                                label="success threshold")  # fmt: skip
+            ax_pos.set_ylim(*angle_ylim)
             if col == 0:
                 ax_pos.set_ylabel("angle (deg)")
         else:

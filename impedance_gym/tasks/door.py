@@ -1,0 +1,290 @@
+"""DoorOpen-v0: grasp the knob of a spring-loaded door and pull the door open to a target angle."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from impedance_gym import se3
+from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.rewards import tolerance
+
+# nominal door pose (the hinge frame, body "door" in assets/door_open.xml): on the hinge axis at knob height
+DOOR_NOMINAL_POS = np.array([0.155, 0.445, 0.9])
+DOOR_NOMINAL_YAW = -math.pi / 4  # rad about world z: the door faces the robot diagonally
+KNOB_RADIUS = 0.7  # m from the hinge axis to the grasp site (thesis §5.2.3)
+HINGE_RANGE = (0.0, 1.2)  # rad: the door swings 0 (closed) ... 1.2 (stop)
+TASK_BOX = (np.array([0.25, -0.40, 0.65]), np.array([0.90, 0.30, 1.15]))  # goal positions, world (m)
+
+# task part of the observation, after the shared part (impedance_gym.env.OBS)
+DOOR_OBS = {
+    "knob_rel_pos": slice(39, 42),
+    "knob_rel_axis": slice(42, 45),
+    "hinge_rel_pos": slice(45, 48),
+    "hinge_rel_axis": slice(48, 51),
+    "door_angle": 51,
+    "target_angle": 52,
+    "grasped": 53,
+}
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+class DoorOpenEnv(InteractionEnv):
+    """Pull a spring-loaded door open with a Baxter arm under fixed-stiffness impedance control.
+
+    ## Description
+    A 7-DOF Baxter arm (torque-controlled, peak torques 50/15 N m) faces an interior door hinged about a
+    vertical axis, with a torsional spring (a door closer) at the hinge (thesis §4.3.3, §5.2.3: the knob
+    0.70 m from the hinge, 10 N m/rad, opened to 30 degrees). The door opens TOWARD the robot: the hand grasps
+    the knob approaching it horizontally (hand z axis into the door) and pulls it along the knob's circular
+    arc. Every physics step (1 ms) applies the task-space impedance law with K_P = 150, K_D = 22.5, M_d = 1 on
+    all six axes (:mod:`impedance_gym.controller`); the policy moves the desired pose x_d and commands the
+    idealised grasp (a weld between the hand and the door that engages at the current relative pose when
+    the probe tip is within 1 cm of the knob's grasp site and the hand z axis within 0.25 rad of the site's z
+    axis, see :class:`impedance_gym.env.InteractionEnv`). The hinge stiffness is hidden from the observation
+    and reported in ``info["env_stiffness"]``.
+
+    Nominal geometry (world, m): hinge axis the vertical line through (0.155, 0.445), knob grasp site at
+    (0.65, -0.05, 0.90), door normal (into the door) (0.707, 0.707, 0). Over 30 degrees the knob travels
+    0.36 m toward the robot, to (0.34, -0.23, 0.90), and the hand yaws by 30 degrees with the door.
+
+    ## Action Space
+    ``Box(-1, 1, (7,))`` (``(13,)`` in ``variable_impedance``); the LAST element is the grasp command
+    (``> 0``: close the hand, engaging the weld when the hand is at the knob; ``<= 0``: open, releasing it).
+    * ``goal_delta`` (default): ``a[:3] * 0.01`` m is added to the goal position, ``a[3:6] * 0.05`` rad is a
+      world-frame rotation vector applied to the goal orientation.
+    * ``goal_absolute``: ``a[:3]`` maps linearly onto the goal position in the task box
+      ``x in [0.25, 0.90], y in [-0.40, 0.30], z in [0.65, 1.15]`` (m, world) and ``pi a[3:6]`` is a
+      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
+    * ``variable_impedance``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales K_P per axis by ``4 ** a_i``.
+    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (54,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):
+
+    | index | content | unit / frame |
+    |---|---|---|
+    | 0-6 | joint positions s0, s1, e0, e1, w0, w1, w2 | rad |
+    | 7-13 | joint velocities | rad/s |
+    | 14-16 | hand (probe tip) position | m, world |
+    | 17-20 | hand orientation quaternion (w, x, y, z) | world |
+    | 21-23 | hand linear velocity | m/s, world |
+    | 24-26 | hand angular velocity | rad/s, world |
+    | 27-29 | x_d position relative to the hand | m, hand frame |
+    | 30-32 | x_d orientation relative to the hand (rotation vector) | rad, hand frame |
+    | 33-38 | measured wrench h_e (force, moment about the probe tip) the hand exerts | N, N m, world |
+    | 39-41 | knob grasp site (current) relative to the hand | m, hand frame |
+    | 42-44 | knob approach axis (grasp site z axis, into the door) | unit vector, hand frame |
+    | 45-47 | hinge axis point (on the axis, at the knob's closed height) relative to the hand | m, hand frame |
+    | 48-50 | hinge axis direction (a positive rotation about it opens the door) | unit vector, hand frame |
+    | 51 | door angle (0 = closed) | rad |
+    | 52 | target angle (``target_angle``) | rad |
+    | 53 | grasped flag (1 = the weld is engaged) | - |
+
+    ## Rewards
+    ``dense`` (default): ``reach + grasped + 2 open + 10 success - ctrl - arc`` with
+    ``reach = tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``, ``grasped`` = 1 while grasped,
+    ``open`` = door angle / target angle (clipped to [0, 1], counted only while grasped), ``success`` = 1 on
+    the success step, ``ctrl = max(0, max_torque_ratio - 0.8)`` and ``arc = min(1, arc_deviation / 0.05 m)``
+    while grasped; each term is in ``info["reward_<term>"]``. ``sparse``: 1 on the success step, else 0.
+
+    ## Success (``info["is_success"]``)
+    The door angle is at least ``target_angle`` while the hand holds the knob (``info["grasped"]``).
+    The episode terminates on success. ``info`` also reports ``door_angle`` (rad), ``hinge_torque``
+    (N m: the hinge spring plus damper torque, positive when it resists opening; static: ``k * angle``),
+    ``arc_deviation`` (m: distance of the probe tip from the ideal knob arc, the circle of radius 0.70 m
+    about the hinge axis at knob height) and ``arc_deviation_max`` (its maximum over the env steps while
+    grasped), ``env_stiffness`` and the door geometry (``hinge_pos``, ``hinge_axis``, ``knob_pos``).
+
+    ## Starting State
+    Arm at a ready posture (hand 0.61 m in front of the mount, 0.87 m high, pointing down) plus
+    U(-0.02, 0.02) rad per joint, at rest; x_d = the hand's pose; door closed (angle 0), hand open.
+    Hinge stiffness and door pose sampled from the kwargs.
+
+    ## Episode End
+    Terminated on success; truncated after 500 steps (10 s at 50 Hz, the registered ``max_episode_steps``),
+    or at once if the physics becomes unstable (NaN/Inf or a MuJoCo bad-qacc warning), then with
+    ``info["unstable"] = True`` and the last finite observation.
+
+    ## Arguments
+    | kwarg | default | meaning |
+    |---|---|---|
+    | ``stiffness`` | 10.0 | hinge spring, N m/rad; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``hinge_damping`` | 0.5 | hinge damping, N m s/rad |
+    | ``friction`` | 0.0 | hinge friction loss, N m |
+    | ``target_angle`` | 0.5236 | success angle, rad (30 degrees; 0 < target <= 1.0) |
+    | ``door_pos_range`` | (0.02, 0.02, 0.0) | half-widths (m) of the uniform offset of the hinge |
+    | ``door_yaw_range`` | 0.0 | max yaw (rad, <= 0.2) of the door about its hinge axis, uniform |
+    | ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |
+    | ``reward_type`` | "dense" | "dense" or "sparse" |
+    | ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |
+    | ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |
+    | ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |
+    | ``controller_backend`` | None | "numba" (default if installed) or "numpy" |
+    | ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |
+    | ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    scene_file = "door_open.xml"
+    task_obs_size = 15
+    grasp_body = "door_knob"
+    grasp_site = "knob"
+
+    def __init__(
+        self,
+        stiffness: float | tuple[float, float] = 10.0,
+        hinge_damping: float = 0.5,
+        friction: float = 0.0,
+        target_angle: float = math.radians(30.0),
+        door_pos_range: tuple[float, float, float] = (0.02, 0.02, 0.0),
+        door_yaw_range: float = 0.0,
+        **kwargs: Any,
+    ) -> None:
+        self.stiffness_range = check_range("stiffness", stiffness)
+        self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
+        self.friction = check_nonnegative("friction", friction)
+        self.target_angle = check_nonnegative("target_angle", target_angle, positive=True)
+        if self.target_angle > 1.0:
+            raise ValueError(f"target_angle must be in (0, 1.0] rad, got {target_angle!r}")
+        self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3)
+        if np.any(self.door_pos_range < 0) or np.any(self.door_pos_range > 0.1):
+            raise ValueError(f"door_pos_range must have entries in [0, 0.1] m, got {door_pos_range!r}")
+        self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range)
+        if self.door_yaw_range > 0.2:
+            raise ValueError(f"door_yaw_range must be in [0, 0.2] rad, got {door_yaw_range!r}")
+        super().__init__(**kwargs)
+        m = self.model
+        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "door_hinge")
+        self._qadr = int(m.jnt_qposadr[self._joint])
+        self._dof = int(m.jnt_dofadr[self._joint])
+        self._door = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door")
+        self._frame = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door_frame")
+        self._knob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "knob")
+        self._knob_local = m.body_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door_knob")].copy()
+        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the door angle
+        self.env_stiffness = self.stiffness_range[0]
+        self.arc_deviation_max = 0.0
+        self._place_door(DOOR_NOMINAL_POS.copy(), DOOR_NOMINAL_YAW)
+
+    # -- geometry the policy may know -------------------------------------------------------------
+    def _place_door(self, pos: np.ndarray, yaw: float) -> None:
+        self.hinge_pos = pos  # on the hinge axis, at knob height
+        self.hinge_axis = np.array([0.0, 0.0, -1.0])  # world: the joint axis (local -z, the door stays upright)
+        self.door_rotation = se3.quat_to_matrix(_yaw_quat(yaw))  # closed door frame, world
+        self.knob_closed = pos + self.door_rotation @ self._knob_local
+        self.knob_radius = float(np.linalg.norm(self._knob_local[:2]))
+
+    @property
+    def door_angle(self) -> float:
+        return float(self.data.qpos[self._qadr])
+
+    @property
+    def max_door_angle(self) -> float:
+        """The largest door angle seen at any physics step of the episode."""
+        return float(self.qpos_max[0])
+
+    @property
+    def hinge_torque(self) -> float:
+        """Spring + damper torque of the hinge, N m, positive when it resists opening."""
+        d = self.data
+        return -float(d.qfrc_spring[self._dof] + d.qfrc_damper[self._dof])
+
+    @property
+    def knob_pos(self) -> np.ndarray:
+        return self.data.site_xpos[self._knob].copy()
+
+    def knob_pose(self, angle: float | None = None) -> np.ndarray:
+        """The knob grasp frame (4x4, world) at door ``angle`` (default: the current angle)."""
+        a = self.door_angle if angle is None else float(angle)
+        r_open = se3.so3_exp(self.hinge_axis * a)
+        rot = r_open @ self.door_rotation @ se3.quat_to_matrix(self.model.site_quat[self._knob])
+        return se3.make_transform(rot, self.hinge_pos + r_open @ (self.knob_closed - self.hinge_pos))
+
+    def arc_deviation_of(self, point: np.ndarray) -> float:
+        """Distance (m) of ``point`` from the ideal knob arc: the circle of the knob about the hinge axis."""
+        v = np.asarray(point, dtype=float) - self.hinge_pos
+        along = float(v @ self.hinge_axis)
+        radial = float(np.linalg.norm(v - along * self.hinge_axis))
+        return math.hypot(radial - self.knob_radius, along)
+
+    @property
+    def arc_deviation(self) -> float:
+        return self.arc_deviation_of(self.data.site_xpos[self.arm.ee_site])
+
+    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return TASK_BOX
+
+    # -- task hooks -------------------------------------------------------------------------------
+    def task_reset(self) -> dict[str, Any]:
+        m, rng = self.model, self.np_random
+        low, high = self.stiffness_range
+        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        m.jnt_stiffness[self._joint] = self.env_stiffness
+        m.qpos_spring[self._qadr] = 0.0
+        m.dof_damping[self._dof] = self.hinge_damping
+        m.dof_frictionloss[self._dof] = self.friction
+        m.jnt_range[self._joint] = HINGE_RANGE
+        pos = DOOR_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.door_pos_range
+        yaw = DOOR_NOMINAL_YAW + (rng.uniform(-1.0, 1.0) * self.door_yaw_range if self.door_yaw_range else 0.0)
+        for body in (self._door, self._frame):
+            m.body_pos[body] = pos
+            m.body_quat[body] = _yaw_quat(yaw)
+        self._place_door(pos, yaw)
+        self.arc_deviation_max = 0.0
+        return {"env_stiffness": self.env_stiffness, **self._geometry_info()}
+
+    def _geometry_info(self) -> dict[str, Any]:
+        return {"hinge_pos": self.hinge_pos.copy(), "hinge_axis": self.hinge_axis.copy(),
+                "knob_pos": self.knob_pos, "target_angle": self.target_angle}
+
+    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.task_obs_size)
+        knob = self.data.site_xpos[self._knob]
+        obs[0:3] = hand_rot.T @ (knob - hand_pos)
+        obs[3:6] = hand_rot.T @ self.data.site_xmat[self._knob][2::3]
+        obs[6:9] = hand_rot.T @ (self.hinge_pos - hand_pos)
+        obs[9:12] = hand_rot.T @ self.hinge_axis
+        obs[12] = self.door_angle
+        obs[13] = self.target_angle
+        obs[14] = float(self.grasped)
+        return obs
+
+    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+        angle = self.door_angle
+        success = self.grasped and angle >= self.target_angle
+        tip = self.data.site_xpos[self.arm.ee_site]
+        deviation = self.arc_deviation
+        if self.grasped:
+            self.arc_deviation_max = max(self.arc_deviation_max, deviation)
+        grasped = float(self.grasped)
+        terms = {
+            "reach": tolerance(math.dist(tip, self.data.site_xpos[self._knob]), (0.0, 0.005), 0.2),
+            "grasped": grasped,
+            "open": grasped * min(max(angle / self.target_angle, 0.0), 1.0),
+            "success": float(success),
+            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
+            "arc": grasped * min(1.0, deviation / 0.05),
+        }
+        reward = (terms["reach"] + terms["grasped"] + 2 * terms["open"] + 10 * terms["success"]
+                  - terms["ctrl"] - terms["arc"])
+        info = {
+            "is_success": bool(success),
+            "env_stiffness": self.env_stiffness,
+            "door_angle": angle,
+            "door_max_angle": self.max_door_angle,
+            "hinge_torque": self.hinge_torque,
+            "arc_deviation": deviation,
+            "arc_deviation_max": self.arc_deviation_max,
+            **self._geometry_info(),
+        }
+        return reward, terms, info

@@ -1,0 +1,251 @@
+"""DoorOpen-v0: physics against the static hinge-spring model, ScLERP guiding poses, the Gymnasium contract and
+the thesis's door experiment (section 5.2.3: stationary goal fails, moving goal along the arc succeeds)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import impedance_gym  # noqa: F401
+from impedance_gym import se3
+from impedance_gym.env import OBS
+from impedance_gym.policies import make_policy
+from impedance_gym.policies.door import DoorObservation, guiding_poses, rotate_about_axis
+from impedance_gym.tasks.door import DOOR_OBS, KNOB_RADIUS
+
+TARGET = math.radians(30.0)
+
+
+def make(**kwargs):
+    return gym.make("DoorOpen-v0", **kwargs)
+
+
+def run(policy_name: str, seed: int = 0, **env_kwargs):
+    env = make(**env_kwargs)
+    policy = make_policy(policy_name, env)
+    obs, info = env.reset(seed=seed)
+    phases = set()
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        phases.add(policy.phase)
+        if terminated or truncated:
+            return info, phases
+
+
+def grasp(env, seed: int = 0):
+    """Run the moving-goal script's pre-grasp and grasp phases; returns (obs, info, policy) once grasped."""
+    policy = make_policy("moving-goal", env)
+    obs, info = env.reset(seed=seed)
+    for _ in range(200):
+        obs, _, _, _, info = env.step(policy(obs, info))
+        if policy.phase == 3:
+            return obs, info, policy
+    raise AssertionError("the hand did not grasp the knob")
+
+
+# -- physics against the analytic hinge model ----------------------------------------------------------------
+@pytest.mark.parametrize("stiffness", [5.0, 15.0])
+def test_static_hinge_torque_equals_k_theta(stiffness):
+    """A stationary goal on the arc at 0.3 rad holds the door open partway: spring torque k theta = measured."""
+    env = make(stiffness=stiffness, door_pos_range=(0, 0, 0))
+    obs, info, policy = grasp(env)
+    u = env.unwrapped
+    goal = policy.pose_at(0.3)
+    zero = np.zeros(7, dtype=np.float32)
+    zero[-1] = 1.0  # keep the hand closed
+    for _ in range(200):  # 4 s to settle
+        u.set_goal(goal[:3, 3], goal[:3, :3])
+        obs, _, _, _, info = env.step(zero)
+    assert info["grasped"] and not info["unstable"]
+    theta = info["door_angle"]
+    assert 0.1 < theta < 0.3  # short of the goal: the impedance spring balances the door spring
+    assert abs(u.data.qvel[u._dof]) < 1e-3
+    # the joint's passive (spring + damper) torque: k theta
+    assert info["hinge_torque"] == pytest.approx(stiffness * theta, rel=0.01)
+    # the measured wrench the hand exerts, taken about the hinge axis
+    wrench = info["ee_wrench"]
+    tip = u.data.site_xpos[u.arm.ee_site]
+    moment = u.hinge_axis @ (wrench[3:] + np.cross(tip - u.hinge_pos, wrench[:3]))
+    assert moment == pytest.approx(stiffness * theta, rel=0.03)
+    # and the hand stays on the knob's arc
+    assert info["arc_deviation"] < 2e-3
+
+
+# -- ScLERP guiding poses --------------------------------------------------------------------------------------
+def test_sclerp_guiding_poses_lie_on_the_knob_arc_with_the_screw_axis_on_the_hinge():
+    env = make(door_pos_range=(0.02, 0.02, 0.02), door_yaw_range=0.1)
+    env.reset(seed=3)
+    u = env.unwrapped
+    start, c, a = u.knob_pose(0.0), u.hinge_pos, u.hinge_axis
+    poses = guiding_poses(start, c, a, 0.6, 16)
+    assert poses.shape == (16, 4, 4)
+    for i, pose in enumerate(poses):
+        angle = 0.6 * i / 15
+        np.testing.assert_allclose(pose, rotate_about_axis(start, c, a, angle), atol=1e-9)
+        np.testing.assert_allclose(pose, u.knob_pose(angle), atol=1e-9)
+        assert u.arc_deviation_of(pose[:3, 3]) < 1e-9
+        v = pose[:3, 3] - c
+        assert np.linalg.norm(v - (v @ a) * a) == pytest.approx(KNOB_RADIUS, abs=1e-9)
+    # the world-frame screw from the first to the last pose: rotation 0.6 about the hinge line, no translation
+    theta, d, axis, moment = se3.dq_screw_parameters(se3.dq_from_transform(poses[-1] @ se3.transform_inv(poses[0])))
+    assert theta == pytest.approx(0.6, abs=1e-9)
+    assert d == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(axis, a, atol=1e-9)
+    np.testing.assert_allclose(moment, np.cross(c, axis), atol=1e-9)  # the axis line passes through c
+
+
+def test_moving_goal_guides_follow_the_measured_grasp_on_the_arc():
+    env = make()
+    _, _, policy = grasp(env)
+    u = env.unwrapped
+    assert policy.guide_angles[-1] == pytest.approx(TARGET + policy.end_margin, abs=1e-6)
+    for pose, angle in zip(policy.guides, policy.guide_angles, strict=True):
+        np.testing.assert_allclose(pose, policy.pose_at(angle), atol=1e-9)
+        assert u.arc_deviation_of(pose[:3, 3]) < 2e-3  # the grasp engages within 1 cm of the knob
+
+
+# -- the thesis's door experiment --------------------------------------------------------------------------------
+def test_stationary_goal_fails_and_exceeds_the_torque_limits():
+    info, phases = run("stationary-goal", stiffness=10.0)
+    assert phases == {1, 2, 3}
+    assert info["grasped"] and not info["is_success"] and not info["unstable"]
+    assert info["door_max_angle"] < TARGET
+    assert info["episode_max_torque_ratio"] > 1.0
+
+
+@pytest.mark.parametrize("stiffness", [5.0, 10.0, 15.0])
+def test_moving_goal_succeeds_within_the_torque_limits(stiffness):
+    info, phases = run("moving-goal", seed=int(stiffness), stiffness=stiffness)
+    assert info["is_success"] and info["grasped"]
+    assert {1, 2, 3} <= phases
+    assert info["door_angle"] >= TARGET
+    assert info["episode_max_torque_ratio"] < 1.0
+    assert info["arc_deviation_max"] < 2e-3
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_moving_goal_succeeds_with_a_randomised_door_pose(seed):
+    info, _ = run("moving-goal", seed=seed, door_pos_range=(0.03, 0.03, 0.03), door_yaw_range=0.1)
+    assert info["is_success"] and info["episode_max_torque_ratio"] < 1.0
+
+
+def test_the_stationary_goal_strays_further_from_the_arc_than_the_moving_goal():
+    stationary, _ = run("stationary-goal")
+    moving, _ = run("moving-goal")
+    assert stationary["arc_deviation_max"] > 3 * moving["arc_deviation_max"]
+
+
+def test_moving_goal_with_sensor_noise():
+    info, _ = run("moving-goal", stiffness=10.0, ft_noise_std=0.02, joint_noise_std=1e-4)
+    assert info["is_success"]
+
+
+# -- the Gymnasium contract -----------------------------------------------------------------------------------
+def test_registration_and_spaces():
+    assert gym.spec("DoorOpen-v0").max_episode_steps == 500
+    env = make()
+    assert env.observation_space.shape == (54,)
+    assert env.action_space.shape == (7,)
+    assert make(action_mode="variable_impedance").action_space.shape == (13,)
+
+
+@pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute"])
+def test_check_env_passes(action_mode):
+    env = make(action_mode=action_mode)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_same_seed_same_trajectory_bit_for_bit():
+    def rollout():
+        env = make(stiffness=(5.0, 15.0), door_yaw_range=0.05, ft_noise_std=0.05, joint_noise_std=1e-3)
+        env.action_space.seed(123)
+        obs, info = env.reset(seed=7)
+        trace = [obs]
+        for _ in range(200):
+            obs, *_ = env.step(env.action_space.sample())
+            trace.append(obs)
+        return np.array(trace), info["env_stiffness"]
+
+    a, ka = rollout()
+    b, kb = rollout()
+    assert ka == kb
+    assert np.array_equal(a, b)
+    assert np.all(np.isfinite(a))
+
+
+def test_stiffness_is_sampled_per_reset_and_hidden_from_the_observation():
+    env = make(stiffness=(5.0, 15.0))
+    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
+    assert len(seen) == 5 and all(5.0 <= k <= 15.0 for k in seen)
+    soft, stiff = make(stiffness=5.0), make(stiffness=15.0)
+    obs_soft, info_soft = soft.reset(seed=3)
+    obs_stiff, info_stiff = stiff.reset(seed=3)
+    assert np.array_equal(obs_soft, obs_stiff)
+    assert (info_soft["env_stiffness"], info_stiff["env_stiffness"]) == (5.0, 15.0)
+    action = np.zeros(7, dtype=np.float32)
+    for _ in range(5):
+        obs_soft, *_ = soft.step(action)
+        obs_stiff, *_ = stiff.step(action)
+    assert np.array_equal(obs_soft, obs_stiff)  # nothing in the observation depends on k until the door moves
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"stiffness": -1.0}, "stiffness"),
+        ({"stiffness": float("nan")}, "stiffness"),
+        ({"stiffness": (15.0, 5.0)}, "low <= high"),
+        ({"hinge_damping": -0.1}, "hinge_damping"),
+        ({"friction": float("inf")}, "friction"),
+        ({"target_angle": 0.0}, "target_angle"),
+        ({"target_angle": 1.5}, "target_angle"),
+        ({"door_pos_range": (0.1, 0.1)}, "door_pos_range"),
+        ({"door_pos_range": (0.5, 0.0, 0.0)}, "door_pos_range"),
+        ({"door_yaw_range": 0.5}, "door_yaw_range"),
+        ({"ft_noise_std": -1.0}, "ft_noise_std"),
+        ({"action_mode": "torque"}, "action_mode"),
+        ({"reward_type": "shaped"}, "reward_type"),
+    ],
+)
+def test_invalid_kwargs_raise_value_error_naming_the_kwarg(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(**kwargs)
+
+
+def test_observation_layout_and_info():
+    env = make(door_yaw_range=0.1)
+    obs, info = env.reset(seed=1)
+    for key in ("env_stiffness", "hinge_pos", "hinge_axis", "knob_pos", "target_angle"):
+        assert key in info
+    obs, _, _, _, info = env.step(np.array([0.3, 0.0, -0.2, 0.0, 0.0, 0.0, 1.0], dtype=np.float32))
+    u = env.unwrapped
+    hand = u.data.site_xpos[u.arm.ee_site]
+    rot = u.data.site_xmat[u.arm.ee_site].reshape(3, 3)
+    np.testing.assert_allclose(obs[OBS["hand_pos"]], hand, atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["knob_rel_pos"]], rot.T @ (u.knob_pos - hand), atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_pos"]], rot.T @ (u.hinge_pos - hand), atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_axis"]], rot.T @ u.hinge_axis, atol=1e-12)
+    assert obs[DOOR_OBS["door_angle"]] == info["door_angle"] == 0.0
+    assert obs[DOOR_OBS["target_angle"]] == pytest.approx(TARGET)
+    assert obs[DOOR_OBS["grasped"]] == 0.0 and not info["grasped"]  # the hand is far from the knob
+    ob = DoorObservation(obs)
+    np.testing.assert_allclose(ob.knob_pos, u.knob_pos, atol=1e-12)
+    np.testing.assert_allclose(ob.knob_axis, u.knob_pose()[:3, 2], atol=1e-12)
+    for key in ("door_angle", "hinge_torque", "arc_deviation", "arc_deviation_max", "is_success",
+                "reward_reach", "reward_open", "reward_arc"):
+        assert key in info
+
+
+def test_sparse_reward():
+    env = make(reward_type="sparse")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(7, dtype=np.float32))
+    assert reward == 0.0
