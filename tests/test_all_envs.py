@@ -1,0 +1,105 @@
+"""Every registered env: the Gymnasium contract, copies, vectorisation, rendering, bad actions."""
+
+from __future__ import annotations
+
+import copy
+import os
+import pickle
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import impedance_gym
+from impedance_gym.policies import make_policy
+
+ENV_IDS = impedance_gym.ENV_IDS
+
+
+def test_all_three_tasks_are_registered():
+    assert set(ENV_IDS) == {"ButtonPress-v0", "KnobTurn-v0", "DoorOpen-v0"}
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_spaces_info_and_hidden_stiffness(env_id):
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    grasping = env.unwrapped.grasp_body is not None
+    assert env.action_space.shape == ((7,) if grasping else (6,))
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated", "goal_pose",
+                "ee_pose", "is_success", "grasped", "unstable"):
+        assert key in info, key
+    soft, _ = gym.make(env_id, stiffness=2.0).reset(seed=3)
+    stiff, _ = gym.make(env_id, stiffness=20.0).reset(seed=3)
+    assert np.array_equal(soft, stiff)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_nan_action_raises_and_copies_continue_identically(env_id):
+    env = gym.make(env_id, ft_noise_std=0.01)
+    env.reset(seed=1)
+    shape = env.action_space.shape
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(shape, np.nan))
+    for _ in range(3):
+        env.step(np.full(shape, 0.2))
+    clones = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    ref = [env.step(np.full(shape, -0.3))[0] for _ in range(4)]
+    for clone in clones:
+        assert np.array_equal(np.array(ref), np.array([clone.step(np.full(shape, -0.3))[0] for _ in range(4)]))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_async_vector_env(env_id):
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make(env_id)] * 2)
+    try:
+        obs, _ = envs.reset(seed=[0, 1])
+        for _ in range(2):
+            obs, rewards, *_ = envs.step(np.zeros((2, *envs.single_action_space.shape), dtype=np.float32))
+        assert obs.shape == (2, *envs.single_observation_space.shape) and np.all(np.isfinite(obs))
+    finally:
+        envs.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_render(env_id):
+    try:
+        mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
+    except Exception as exc:  # noqa: BLE001 - any GL failure means "no backend here"
+        pytest.skip(f"no headless GL backend (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}")
+    env = gym.make(env_id, render_mode="rgb_array", width=160, height=120)
+    env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    assert frame.shape == (120, 160, 3) and frame.std() > 10
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_cli_evaluate_json(env_id, capsys):
+    import json
+
+    from impedance_gym.cli import main
+
+    assert main(["evaluate", env_id, "--policy", "moving-goal", "--episodes", "1", "--json", "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["env_id"] == env_id and summary["success_rate"] == 1.0
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_scripted_policies_never_read_the_stiffness(env_id):
+    """The same seed with different true stiffness gives the same first actions (before contact)."""
+    actions = []
+    for k in (3.0, 30.0):
+        env = gym.make(env_id, stiffness=k)
+        policy = make_policy("moving-goal", env)
+        obs, info = env.reset(seed=0)
+        first = []
+        for _ in range(5):
+            a = policy(obs, info)
+            first.append(a)
+            obs, _, _, _, info = env.step(a)
+        actions.append(np.array(first))
+    np.testing.assert_array_equal(actions[0], actions[1])
