@@ -5,7 +5,48 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import GOAL_ABSOLUTE_ANGLE, MAX_GOAL_ROTATION_STEP, MAX_GOAL_STEP
+from impedance_gym.env import GOAL_ABSOLUTE_ANGLE, MAX_GOAL_ROTATION_STEP, MAX_GOAL_STEP, OBS
+
+
+class ArmObservation:
+    """World-frame arm quantities read from the shared part of an observation (``impedance_gym.env.OBS``).
+
+    Tasks' observation readers subclass it and add their part (positions given relative to the hand, in
+    the hand frame, come back to the world frame with :meth:`point` and :meth:`direction`).
+    """
+
+    def __init__(self, obs: np.ndarray) -> None:
+        self.hand_pos = obs[OBS["hand_pos"]]
+        self.hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
+        self.hand_vel = obs[OBS["hand_linvel"]]
+        self.hand_angvel = obs[OBS["hand_angvel"]]
+        self.goal_pos = self.point(obs[OBS["goal_rel_pos"]])
+        self.goal_rot = self.hand_rot @ se3.so3_exp(obs[OBS["goal_rel_rot"]])
+        self.wrench = obs[OBS["wrench"]]
+        self.force = self.wrench[:3]
+        self.moment = self.wrench[3:]
+
+    def point(self, relative: np.ndarray) -> np.ndarray:
+        """World position of a point given relative to the hand in the hand frame."""
+        return self.hand_pos + self.hand_rot @ relative
+
+    def direction(self, relative: np.ndarray) -> np.ndarray:
+        """World unit vector of a direction given in the hand frame."""
+        d = self.hand_rot @ relative
+        return d / np.linalg.norm(d)
+
+    def hand_pose(self) -> np.ndarray:
+        return se3.make_transform(self.hand_rot, self.hand_pos)
+
+    def aligned_rotation(self, axis: np.ndarray) -> np.ndarray:
+        """The hand's current orientation turned the least so that its z axis lies along ``axis``."""
+        z = self.hand_rot[:, 2]
+        axis = axis / np.linalg.norm(axis)
+        cross = np.cross(z, axis)
+        angle = float(np.arctan2(np.linalg.norm(cross), z @ axis))
+        if angle < 1e-9:
+            return self.hand_rot
+        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
 
 
 class ScriptedPolicy:

@@ -25,35 +25,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from impedance_gym import se3
-from impedance_gym.env import OBS
-from impedance_gym.policies.base import ScriptedPolicy
+from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.button import BUTTON_OBS
 
 NOMINAL_TRAVEL = 0.005  # m: what a user "knows" of the button's depth (thesis: 5 mm)
 
 
-class ButtonObservation:
+class ButtonObservation(ArmObservation):
     """World-frame quantities a policy needs, read from a ButtonPress observation."""
 
     def __init__(self, obs: np.ndarray) -> None:
-        self.hand_pos = obs[OBS["hand_pos"]]
-        self.hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
-        self.hand_vel = obs[OBS["hand_linvel"]]
-        self.goal_pos = self.hand_pos + self.hand_rot @ obs[OBS["goal_rel_pos"]]
-        self.goal_rot = self.hand_rot @ se3.so3_exp(obs[OBS["goal_rel_rot"]])
-        self.force = obs[OBS["wrench"]][:3]
-        self.button_top = self.hand_pos + self.hand_rot @ obs[BUTTON_OBS["button_rel_pos"]]
-        self.axis = self.hand_rot @ obs[BUTTON_OBS["button_rel_axis"]]
+        super().__init__(obs)
+        self.button_top = self.point(obs[BUTTON_OBS["button_rel_pos"]])
+        self.axis = self.direction(obs[BUTTON_OBS["button_rel_axis"]])
 
     def pressing_rotation(self) -> np.ndarray:
-        """The hand's current orientation turned the least so that its z axis lies along the button axis."""
-        z = self.hand_rot[:, 2]
-        cross = np.cross(z, self.axis)
-        angle = float(np.arctan2(np.linalg.norm(cross), z @ self.axis))
-        if angle < 1e-9:
-            return self.hand_rot
-        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
+        return self.aligned_rotation(self.axis)
 
 
 class StationaryGoalPolicy(ScriptedPolicy):

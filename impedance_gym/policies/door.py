@@ -38,8 +38,8 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import MAX_GOAL_OFFSET, OBS
-from impedance_gym.policies.base import ScriptedPolicy
+from impedance_gym.env import MAX_GOAL_OFFSET
+from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.door import DOOR_OBS
 
 
@@ -55,36 +55,22 @@ def guiding_poses(start: np.ndarray, hinge_pos: np.ndarray, hinge_axis: np.ndarr
     return se3.sclerp_path(start, rotate_about_axis(start, hinge_pos, hinge_axis, angle), n)
 
 
-class DoorObservation:
+class DoorObservation(ArmObservation):
     """World-frame quantities a policy needs, read from a DoorOpen observation."""
 
     def __init__(self, obs: np.ndarray) -> None:
-        self.hand_pos = obs[OBS["hand_pos"]]
-        self.hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
-        self.hand_vel = obs[OBS["hand_linvel"]]
-        self.goal_pos = self.hand_pos + self.hand_rot @ obs[OBS["goal_rel_pos"]]
-        self.goal_rot = self.hand_rot @ se3.so3_exp(obs[OBS["goal_rel_rot"]])
-        self.wrench = obs[OBS["wrench"]]
-        self.knob_pos = self.hand_pos + self.hand_rot @ obs[DOOR_OBS["knob_rel_pos"]]
-        self.knob_axis = self.hand_rot @ obs[DOOR_OBS["knob_rel_axis"]]
-        self.hinge_pos = self.hand_pos + self.hand_rot @ obs[DOOR_OBS["hinge_rel_pos"]]
-        self.hinge_axis = self.hand_rot @ obs[DOOR_OBS["hinge_rel_axis"]]
+        super().__init__(obs)
+        self.knob_pos = self.point(obs[DOOR_OBS["knob_rel_pos"]])
+        self.knob_axis = self.direction(obs[DOOR_OBS["knob_rel_axis"]])
+        self.hinge_pos = self.point(obs[DOOR_OBS["hinge_rel_pos"]])
+        self.hinge_axis = self.direction(obs[DOOR_OBS["hinge_rel_axis"]])
         self.door_angle = float(obs[DOOR_OBS["door_angle"]])
         self.target_angle = float(obs[DOOR_OBS["target_angle"]])
         self.grasped = bool(obs[DOOR_OBS["grasped"]] > 0.5)
 
-    def hand_pose(self) -> np.ndarray:
-        return se3.make_transform(self.hand_rot, self.hand_pos)
-
     def grasp_rotation(self) -> np.ndarray:
         """The hand's current orientation turned the least so that its z axis lies along the knob's approach axis."""
-        z = self.hand_rot[:, 2]
-        axis = self.knob_axis / np.linalg.norm(self.knob_axis)
-        cross = np.cross(z, axis)
-        angle = float(np.arctan2(np.linalg.norm(cross), z @ axis))
-        if angle < 1e-9:
-            return self.hand_rot
-        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
+        return self.aligned_rotation(self.knob_axis)
 
     def angle_about_hinge(self, reference: np.ndarray) -> float:
         """Signed angle (rad, about the hinge axis) from ``reference`` to the hand, both seen from the axis."""

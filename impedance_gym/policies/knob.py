@@ -41,8 +41,7 @@ import math
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import OBS
-from impedance_gym.policies.base import ScriptedPolicy
+from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.knob import KNOB_OBS
 
 NOMINAL_RANGE = 1.4  # rad: what a user "knows" of the knob's range (thesis: 1.4 rad)
@@ -65,36 +64,19 @@ def guiding_poses(grasp_pose: np.ndarray, centre: np.ndarray, axis: np.ndarray, 
     return se3.sclerp_path(grasp_pose, final, n)
 
 
-class KnobObservation:
+class KnobObservation(ArmObservation):
     """World-frame quantities a policy needs, read from a KnobTurn observation."""
 
     def __init__(self, obs: np.ndarray) -> None:
-        self.hand_pos = obs[OBS["hand_pos"]]
-        self.hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
-        self.hand_vel = obs[OBS["hand_linvel"]]
-        self.hand_angvel = obs[OBS["hand_angvel"]]
-        self.goal_pos = self.hand_pos + self.hand_rot @ obs[OBS["goal_rel_pos"]]
-        self.goal_rot = self.hand_rot @ se3.so3_exp(obs[OBS["goal_rel_rot"]])
-        self.force = obs[OBS["wrench"]][:3]
-        self.moment = obs[OBS["wrench"]][3:]
-        self.grasp_point = self.hand_pos + self.hand_rot @ obs[KNOB_OBS["grasp_rel_pos"]]
-        self.centre = self.hand_pos + self.hand_rot @ obs[KNOB_OBS["knob_rel_pos"]]
-        axis = self.hand_rot @ obs[KNOB_OBS["knob_rel_axis"]]
-        self.axis = axis / np.linalg.norm(axis)
+        super().__init__(obs)
+        self.grasp_point = self.point(obs[KNOB_OBS["grasp_rel_pos"]])
+        self.centre = self.point(obs[KNOB_OBS["knob_rel_pos"]])
+        self.axis = self.direction(obs[KNOB_OBS["knob_rel_axis"]])
         self.grasped = bool(obs[KNOB_OBS["grasped"]] > 0.5)
-
-    @property
-    def hand_pose(self) -> np.ndarray:
-        return se3.make_transform(self.hand_rot, self.hand_pos)
 
     def grasping_rotation(self) -> np.ndarray:
         """The hand's current orientation turned the least so that its z axis lies along the knob axis."""
-        z = self.hand_rot[:, 2]
-        cross = np.cross(z, self.axis)
-        angle = float(np.arctan2(np.linalg.norm(cross), z @ self.axis))
-        if angle < 1e-9:
-            return self.hand_rot
-        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
+        return self.aligned_rotation(self.axis)
 
 
 class _KnobScript(ScriptedPolicy):
@@ -137,7 +119,7 @@ class StationaryGoalPolicy(_KnobScript):
             action = self._grasp_phase(ob)
             if action is not None:
                 return action
-            self.target = rotation_about_axis(ob.centre, ob.axis, STATIONARY_ANGLE) @ ob.hand_pose
+            self.target = rotation_about_axis(ob.centre, ob.axis, STATIONARY_ANGLE) @ ob.hand_pose()
             self.phase = 2
         return self.action_towards(ob, self.target[:3, 3], self.target[:3, :3])
 
@@ -165,7 +147,7 @@ class MovingGoalPolicy(_KnobScript):
             angle = self.overshoot * NOMINAL_RANGE
             n = int(math.ceil(angle / self.pose_step)) + 1
             self.grasp_rot = ob.hand_rot
-            self.poses = guiding_poses(ob.hand_pose, ob.centre, ob.axis, angle, n)
+            self.poses = guiding_poses(ob.hand_pose(), ob.centre, ob.axis, angle, n)
             self.step_angle = angle / (n - 1)
             self.index = 1
             self.rest_turn = 0.0  # hand turn when the last guiding pose was taken (the grasp: 0)
