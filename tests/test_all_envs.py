@@ -5,16 +5,55 @@ from __future__ import annotations
 import copy
 import os
 import pickle
+import warnings
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import impedance_gym
 from impedance_gym.policies import make_policy
 
 ENV_IDS = impedance_gym.ENV_IDS
+# per env: a stiffness range in its own unit and its pose randomisation, for the seeded-determinism test
+RANDOMISED = {
+    "ButtonPress-v0": {"stiffness": (100.0, 800.0), "button_tilt_range": 0.2},
+    "KnobTurn-v0": {"stiffness": (5.0, 15.0), "knob_yaw_range": 0.3},
+    "DoorOpen-v0": {"stiffness": (5.0, 15.0), "door_yaw_range": 0.05},
+}
+
+
+@pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute", "variable_impedance"])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_check_env_passes(env_id, action_mode):
+    env = gym.make(env_id, action_mode=action_mode)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # measured quantities (noisy velocities, wrenches) have no hard bound: the Box is unbounded on purpose
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("noise", [{}, {"ft_noise_std": 0.05, "joint_noise_std": 1e-3}])
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_trajectory_bit_for_bit(env_id, noise):
+    def rollout():
+        env = gym.make(env_id, **RANDOMISED[env_id], **noise)
+        env.action_space.seed(123)
+        obs, info = env.reset(seed=7)
+        trace = [obs]
+        for _ in range(200):
+            obs, *_ = env.step(env.action_space.sample())
+            trace.append(obs)
+        return np.array(trace), info["env_stiffness"]
+
+    a, ka = rollout()
+    b, kb = rollout()
+    assert ka == kb
+    assert np.array_equal(a, b)
+    assert np.all(np.isfinite(a))
 
 
 def test_all_three_tasks_are_registered():

@@ -4,12 +4,10 @@ the thesis's door experiment (section 5.2.3: stationary goal fails, moving goal 
 from __future__ import annotations
 
 import math
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import impedance_gym  # noqa: F401
 from impedance_gym import se3
@@ -154,31 +152,8 @@ def test_registration_and_spaces():
     assert make(action_mode="variable_impedance").action_space.shape == (13,)
 
 
-@pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute"])
-def test_check_env_passes(action_mode):
-    env = make(action_mode=action_mode)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=".*infinity.*")
-        check_env(env.unwrapped, skip_render_check=True)
 
 
-def test_same_seed_same_trajectory_bit_for_bit():
-    def rollout():
-        env = make(stiffness=(5.0, 15.0), door_yaw_range=0.05, ft_noise_std=0.05, joint_noise_std=1e-3)
-        env.action_space.seed(123)
-        obs, info = env.reset(seed=7)
-        trace = [obs]
-        for _ in range(200):
-            obs, *_ = env.step(env.action_space.sample())
-            trace.append(obs)
-        return np.array(trace), info["env_stiffness"]
-
-    a, ka = rollout()
-    b, kb = rollout()
-    assert ka == kb
-    assert np.array_equal(a, b)
-    assert np.all(np.isfinite(a))
 
 
 def test_stiffness_is_sampled_per_reset_and_hidden_from_the_observation():

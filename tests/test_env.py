@@ -13,7 +13,6 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import impedance_gym
 from impedance_gym.env import MAX_GOAL_OFFSET, OBS
@@ -50,33 +49,8 @@ def test_exposes_model_data_and_frame_skip():
     assert env.metadata["render_fps"] == 50
 
 
-@pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute", "variable_impedance"])
-def test_check_env_passes(action_mode):
-    env = make(action_mode=action_mode)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        # measured quantities (noisy velocities, wrenches) have no hard bound: the Box is unbounded on purpose
-        warnings.filterwarnings("ignore", message=".*infinity.*")
-        check_env(env.unwrapped, skip_render_check=True)
 
 
-@pytest.mark.parametrize("noise", [{}, {"ft_noise_std": 0.05, "joint_noise_std": 1e-3}])
-def test_same_seed_same_trajectory_bit_for_bit(noise):
-    def rollout():
-        env = make(stiffness=(100.0, 800.0), **noise)
-        env.action_space.seed(123)
-        obs, info = env.reset(seed=7)
-        trace = [obs]
-        for _ in range(200):
-            obs, *_ = env.step(env.action_space.sample())
-            trace.append(obs)
-        return np.array(trace), info["env_stiffness"]
-
-    a, ka = rollout()
-    b, kb = rollout()
-    assert ka == kb
-    assert np.array_equal(a, b)
-    assert np.all(np.isfinite(a))
 
 
 def test_stiffness_range_is_sampled_per_reset_and_hidden_from_the_observation():

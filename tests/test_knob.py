@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import impedance_gym  # noqa: F401
 from impedance_gym import se3
@@ -149,33 +147,8 @@ def test_spaces_and_registration():
     assert make(action_mode="variable_impedance").action_space.shape == (13,)
 
 
-@pytest.mark.parametrize("action_mode", ["goal_delta", "variable_impedance"])
-def test_check_env_passes(action_mode):
-    env = make(action_mode=action_mode)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        # measured quantities (noisy velocities, wrenches) have no hard bound: the Box is unbounded on purpose
-        warnings.filterwarnings("ignore", message=".*infinity.*")
-        check_env(env.unwrapped, skip_render_check=True)
 
 
-@pytest.mark.parametrize("noise", [{}, {"ft_noise_std": 0.05, "joint_noise_std": 1e-3}])
-def test_same_seed_same_trajectory_bit_for_bit(noise):
-    def rollout():
-        env = make(stiffness=(5.0, 15.0), knob_yaw_range=0.3, **noise)
-        env.action_space.seed(123)
-        obs, info = env.reset(seed=7)
-        trace = [obs]
-        for _ in range(200):
-            obs, *_ = env.step(env.action_space.sample())
-            trace.append(obs)
-        return np.array(trace), info["env_stiffness"]
-
-    a, ka = rollout()
-    b, kb = rollout()
-    assert ka == kb
-    assert np.array_equal(a, b)
-    assert np.all(np.isfinite(a))
 
 
 def test_stiffness_is_sampled_per_reset_and_hidden_from_the_observation():
