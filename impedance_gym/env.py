@@ -87,6 +87,31 @@ def check_vector(name: str, value: Any, size: int) -> np.ndarray:
     return v
 
 
+# Docstring rows every task shares; a task's class docstring holds the placeholders, filled in by
+# InteractionEnv.__init_subclass__ (one source for the shared observation layout and common kwargs).
+SHARED_OBSERVATION_ROWS = (
+    "| 0-6 | joint positions s0, s1, e0, e1, w0, w1, w2 | rad |",
+    "| 7-13 | joint velocities | rad/s |",
+    "| 14-16 | hand (probe tip) position | m, world |",
+    "| 17-20 | hand orientation quaternion (w, x, y, z) | world |",
+    "| 21-23 | hand linear velocity | m/s, world |",
+    "| 24-26 | hand angular velocity | rad/s, world |",
+    "| 27-29 | x_d position relative to the hand | m, hand frame |",
+    "| 30-32 | x_d orientation relative to the hand (rotation vector) | rad, hand frame |",
+    "| 33-38 | measured wrench h_e (force, moment about the probe tip) the hand exerts | N, N m, world |",
+)
+COMMON_ARGUMENT_ROWS = (
+    '| ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |',
+    '| ``reward_type`` | "dense" | "dense" or "sparse" |',
+    "| ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |",
+    "| ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |",
+    '| ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |',
+    '| ``controller_backend`` | None | "numba" (default if installed) or "numpy" |',
+    "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
+    '| ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |',
+)
+
+
 def _pose(mat9: np.ndarray, pos: np.ndarray) -> np.ndarray:
     pose = np.zeros((4, 4))
     pose[:3, :3] = mat9.reshape(3, 3)
@@ -100,6 +125,13 @@ class InteractionEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
     scene_file: str = ""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.__doc__:
+            indent = "\n    "
+            cls.__doc__ = (cls.__doc__.replace("{shared observation rows}", indent.join(SHARED_OBSERVATION_ROWS))
+                           .replace("{common argument rows}", indent.join(COMMON_ARGUMENT_ROWS)))
     task_obs_size: int = 0
 
     def __init__(

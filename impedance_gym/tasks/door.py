@@ -71,15 +71,7 @@ class DoorOpenEnv(InteractionEnv):
 
     | index | content | unit / frame |
     |---|---|---|
-    | 0-6 | joint positions s0, s1, e0, e1, w0, w1, w2 | rad |
-    | 7-13 | joint velocities | rad/s |
-    | 14-16 | hand (probe tip) position | m, world |
-    | 17-20 | hand orientation quaternion (w, x, y, z) | world |
-    | 21-23 | hand linear velocity | m/s, world |
-    | 24-26 | hand angular velocity | rad/s, world |
-    | 27-29 | x_d position relative to the hand | m, hand frame |
-    | 30-32 | x_d orientation relative to the hand (rotation vector) | rad, hand frame |
-    | 33-38 | measured wrench h_e (force, moment about the probe tip) the hand exerts | N, N m, world |
+    {shared observation rows}
     | 39-41 | knob grasp site (current) relative to the hand | m, hand frame |
     | 42-44 | knob approach axis (grasp site z axis, into the door) | unit vector, hand frame |
     | 45-47 | hinge axis point (on the axis, at the knob's closed height) relative to the hand | m, hand frame |
@@ -122,14 +114,7 @@ class DoorOpenEnv(InteractionEnv):
     | ``target_angle`` | 0.5236 | success angle, rad (30 degrees; 0 < target <= 1.0) |
     | ``door_pos_range`` | (0.02, 0.02, 0.0) | half-widths (m) of the uniform offset of the hinge |
     | ``door_yaw_range`` | 0.0 | max yaw (rad, <= 0.2) of the door about its hinge axis, uniform |
-    | ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |
-    | ``reward_type`` | "dense" | "dense" or "sparse" |
-    | ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |
-    | ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |
-    | ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |
-    | ``controller_backend`` | None | "numba" (default if installed) or "numpy" |
-    | ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |
-    | ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |
+    {common argument rows}
 
     ## Version History
     * v0: initial release.
