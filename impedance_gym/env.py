@@ -55,14 +55,16 @@ def check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
     return value
 
 
-def check_nonnegative(name: str, value: Any, *, positive: bool = False) -> float:
+def check_nonnegative(name: str, value: Any, *, positive: bool = False, upper: float | None = None) -> float:
+    """A finite number >= 0 (> 0 if ``positive``) and, if given, <= ``upper``; else ValueError naming it."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        bound = "> 0" if positive else ">= 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+    if not math.isfinite(v) or v < 0 or (positive and v == 0) or (upper is not None and v > upper):
+        low = "(0" if positive else "[0"
+        allowed = f"in {low}, {upper}]" if upper is not None else ("finite and > 0" if positive else "finite and >= 0")
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return v
 
 
@@ -80,10 +82,15 @@ def check_range(name: str, value: Any, *, positive: bool = False) -> tuple[float
     return low, high
 
 
-def check_vector(name: str, value: Any, size: int) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    if v.shape != (size,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise ValueError(f"{name} must be {size} finite non-negative numbers, got {value!r}")
+def check_vector(name: str, value: Any, size: int, *, upper: float | None = None) -> np.ndarray:
+    """``size`` finite numbers >= 0 (each <= ``upper`` if given); else ValueError naming it."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+    if v.shape != (size,) or not np.all(np.isfinite(v)) or np.any(v < 0) or (upper is not None and np.any(v > upper)):
+        allowed = f"in [0, {upper}]" if upper is not None else "finite and >= 0"
+        raise ValueError(f"{name} must be {size} numbers {allowed}, got {value!r}")
     return v
 
 
@@ -206,6 +213,18 @@ class InteractionEnv(gym.Env):
         if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera)) < 0:
             names = tuple(self.model.camera(i).name for i in range(self.model.ncam))
             raise ValueError(f"camera must be one of {names}, got {camera!r}")
+
+    def joint_addresses(self, name: str) -> tuple[int, int, int]:
+        """(joint id, qpos address, dof address) of a task joint."""
+        joint = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if joint < 0:
+            raise ValueError(f"{self.scene_file} has no joint {name!r}")
+        return joint, int(self.model.jnt_qposadr[joint]), int(self.model.jnt_dofadr[joint])
+
+    def sample(self, value_range: tuple[float, float]) -> float:
+        """A kwarg range sampled uniformly from the env's RNG (a fixed value when low == high)."""
+        low, high = value_range
+        return float(self.np_random.uniform(low, high)) if high > low else low
 
     def _grasp_indices(self) -> tuple[int, int, int] | None:
         """(handle body, grasp site, weld equality) ids, or None for tasks without grasping."""

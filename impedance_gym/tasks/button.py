@@ -104,18 +104,12 @@ class ButtonPressEnv(InteractionEnv):
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness)
         self.button_damping = check_nonnegative("damping", damping)
-        self.travel = check_nonnegative("travel", travel, positive=True)
-        if self.travel > 0.02:
-            raise ValueError(f"travel must be in (0, 0.02] m, got {travel!r}")
+        self.travel = check_nonnegative("travel", travel, positive=True, upper=0.02)
         self.button_pos_range = check_vector("button_pos_range", button_pos_range, 3)
-        self.button_tilt_range = check_nonnegative("button_tilt_range", button_tilt_range)
-        if self.button_tilt_range > 0.5:
-            raise ValueError(f"button_tilt_range must be in [0, 0.5] rad, got {button_tilt_range!r}")
+        self.button_tilt_range = check_nonnegative("button_tilt_range", button_tilt_range, upper=0.5)
         super().__init__(**kwargs)
         m = self.model
-        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "button_slide")
-        self._qadr = int(m.jnt_qposadr[self._joint])
-        self._dof = int(m.jnt_dofadr[self._joint])
+        self._joint, self._qadr, self._dof = self.joint_addresses("button_slide")
         self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button_base")
         self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
         self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
@@ -148,8 +142,7 @@ class ButtonPressEnv(InteractionEnv):
     # -- task hooks -------------------------------------------------------------------------------
     def task_reset(self) -> dict[str, Any]:
         m, rng = self.model, self.np_random
-        low, high = self.stiffness_range
-        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        self.env_stiffness = self.sample(self.stiffness_range)
         m.jnt_stiffness[self._joint] = self.env_stiffness
         m.dof_damping[self._dof] = self.button_damping
         m.jnt_range[self._joint] = (0.0, self.travel)

@@ -138,20 +138,12 @@ class DoorOpenEnv(InteractionEnv):
         self.stiffness_range = check_range("stiffness", stiffness)
         self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
         self.friction = check_nonnegative("friction", friction)
-        self.target_angle = check_nonnegative("target_angle", target_angle, positive=True)
-        if self.target_angle > 1.0:
-            raise ValueError(f"target_angle must be in (0, 1.0] rad, got {target_angle!r}")
-        self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3)
-        if np.any(self.door_pos_range < 0) or np.any(self.door_pos_range > 0.1):
-            raise ValueError(f"door_pos_range must have entries in [0, 0.1] m, got {door_pos_range!r}")
-        self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range)
-        if self.door_yaw_range > 0.2:
-            raise ValueError(f"door_yaw_range must be in [0, 0.2] rad, got {door_yaw_range!r}")
+        self.target_angle = check_nonnegative("target_angle", target_angle, positive=True, upper=1.0)
+        self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
+        self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
         super().__init__(**kwargs)
         m = self.model
-        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "door_hinge")
-        self._qadr = int(m.jnt_qposadr[self._joint])
-        self._dof = int(m.jnt_dofadr[self._joint])
+        self._joint, self._qadr, self._dof = self.joint_addresses("door_hinge")
         self._door = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door")
         self._frame = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door_frame")
         self._knob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "knob")
@@ -212,8 +204,7 @@ class DoorOpenEnv(InteractionEnv):
     # -- task hooks -------------------------------------------------------------------------------
     def task_reset(self) -> dict[str, Any]:
         m, rng = self.model, self.np_random
-        low, high = self.stiffness_range
-        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        self.env_stiffness = self.sample(self.stiffness_range)
         m.jnt_stiffness[self._joint] = self.env_stiffness
         m.qpos_spring[self._qadr] = 0.0
         m.dof_damping[self._dof] = self.hinge_damping

@@ -151,20 +151,12 @@ class KnobTurnEnv(InteractionEnv):
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness)
         self.knob_damping = check_nonnegative("damping", damping)
-        self.max_angle = check_nonnegative("max_angle", max_angle, positive=True)
-        if self.max_angle > MAX_KNOB_ANGLE:
-            raise ValueError(f"max_angle must be in (0, {MAX_KNOB_ANGLE}] rad, got {max_angle!r}")
-        self.knob_pos_range = check_vector("knob_pos_range", knob_pos_range, 3)
-        if np.any(self.knob_pos_range > 0.1):
-            raise ValueError(f"knob_pos_range must be at most 0.1 m per axis, got {knob_pos_range!r}")
-        self.knob_yaw_range = check_nonnegative("knob_yaw_range", knob_yaw_range)
-        if self.knob_yaw_range > MAX_KNOB_YAW:
-            raise ValueError(f"knob_yaw_range must be in [0, {MAX_KNOB_YAW}] rad, got {knob_yaw_range!r}")
+        self.max_angle = check_nonnegative("max_angle", max_angle, positive=True, upper=MAX_KNOB_ANGLE)
+        self.knob_pos_range = check_vector("knob_pos_range", knob_pos_range, 3, upper=0.1)
+        self.knob_yaw_range = check_nonnegative("knob_yaw_range", knob_yaw_range, upper=MAX_KNOB_YAW)
         super().__init__(**kwargs)
         m = self.model
-        self._joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "knob_hinge")
-        self._qadr = int(m.jnt_qposadr[self._joint])
-        self._dof = int(m.jnt_dofadr[self._joint])
+        self._joint, self._qadr, self._dof = self.joint_addresses("knob_hinge")
         self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "knob_base")
         self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the knob angle
         self.env_stiffness = self.stiffness_range[0]
@@ -198,8 +190,7 @@ class KnobTurnEnv(InteractionEnv):
     # -- task hooks -------------------------------------------------------------------------------
     def task_reset(self) -> dict[str, Any]:
         m, rng = self.model, self.np_random
-        low, high = self.stiffness_range
-        self.env_stiffness = float(rng.uniform(low, high)) if high > low else low
+        self.env_stiffness = self.sample(self.stiffness_range)
         m.jnt_stiffness[self._joint] = self.env_stiffness
         m.dof_damping[self._dof] = self.knob_damping
         m.jnt_range[self._joint] = (0.0, self.max_angle)
