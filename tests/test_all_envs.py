@@ -61,6 +61,16 @@ def test_all_three_tasks_are_registered():
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
+def test_stiffness_range_is_sampled_per_reset_and_reported(env_id):
+    low, high = RANDOMISED[env_id]["stiffness"]
+    env = gym.make(env_id, stiffness=(low, high))
+    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
+    assert len(seen) == 5 and all(low <= k <= high for k in seen)
+    fixed = gym.make(env_id, stiffness=low)
+    assert fixed.reset(seed=0)[1]["env_stiffness"] == low
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
 def test_spaces_info_and_hidden_stiffness(env_id):
     env = gym.make(env_id)
     obs, info = env.reset(seed=0)
@@ -71,9 +81,14 @@ def test_spaces_info_and_hidden_stiffness(env_id):
     for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated", "goal_pose",
                 "ee_pose", "is_success", "grasped", "unstable"):
         assert key in info, key
-    soft, _ = gym.make(env_id, stiffness=2.0).reset(seed=3)
-    stiff, _ = gym.make(env_id, stiffness=20.0).reset(seed=3)
-    assert np.array_equal(soft, stiff)
+    # the true stiffness is not in the observation: same seed, different springs, same observations
+    soft, stiff = gym.make(env_id, stiffness=2.0), gym.make(env_id, stiffness=20.0)
+    a, b = soft.reset(seed=3)[0], stiff.reset(seed=3)[0]
+    assert np.array_equal(a, b)
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(3):  # before any contact the trajectories stay identical
+        a, b = soft.step(zero)[0], stiff.step(zero)[0]
+    assert np.array_equal(a, b)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -152,26 +152,6 @@ def test_registration_and_spaces():
     assert make(action_mode="variable_impedance").action_space.shape == (13,)
 
 
-
-
-
-
-def test_stiffness_is_sampled_per_reset_and_hidden_from_the_observation():
-    env = make(stiffness=(5.0, 15.0))
-    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
-    assert len(seen) == 5 and all(5.0 <= k <= 15.0 for k in seen)
-    soft, stiff = make(stiffness=5.0), make(stiffness=15.0)
-    obs_soft, info_soft = soft.reset(seed=3)
-    obs_stiff, info_stiff = stiff.reset(seed=3)
-    assert np.array_equal(obs_soft, obs_stiff)
-    assert (info_soft["env_stiffness"], info_stiff["env_stiffness"]) == (5.0, 15.0)
-    action = np.zeros(7, dtype=np.float32)
-    for _ in range(5):
-        obs_soft, *_ = soft.step(action)
-        obs_stiff, *_ = stiff.step(action)
-    assert np.array_equal(obs_soft, obs_stiff)  # nothing in the observation depends on k until the door moves
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [

@@ -49,19 +49,6 @@ def test_exposes_model_data_and_frame_skip():
     assert env.metadata["render_fps"] == 50
 
 
-
-
-
-
-def test_stiffness_range_is_sampled_per_reset_and_hidden_from_the_observation():
-    env = make(stiffness=(100.0, 800.0))
-    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
-    assert len(seen) == 5 and all(100.0 <= k <= 800.0 for k in seen)
-    obs_soft, _ = make(stiffness=100.0).reset(seed=3)
-    obs_stiff, _ = make(stiffness=800.0).reset(seed=3)
-    assert np.array_equal(obs_soft, obs_stiff)
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [

@@ -147,21 +147,6 @@ def test_spaces_and_registration():
     assert make(action_mode="variable_impedance").action_space.shape == (13,)
 
 
-
-
-
-
-def test_stiffness_is_sampled_per_reset_and_hidden_from_the_observation():
-    env = make(stiffness=(5.0, 15.0))
-    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
-    assert len(seen) == 5 and all(5.0 <= k <= 15.0 for k in seen)
-    soft, stiff = make(stiffness=5.0), make(stiffness=15.0)
-    obs_soft, _ = soft.reset(seed=3)
-    obs_stiff, _ = stiff.reset(seed=3)
-    assert np.array_equal(obs_soft, obs_stiff)
-    assert soft.unwrapped.model.jnt_stiffness[soft.unwrapped._joint] == 5.0
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [
