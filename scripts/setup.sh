@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up a development environment in ./.venv: the package (editable) with its test and CLI extras,
-# plus the system libraries headless MuJoCo rendering needs (EGL / OSMesa, Mesa on the CPU).
-# Usage: bash scripts/setup.sh [extra ...]     e.g. bash scripts/setup.sh rl   (adds PPO: torch + SB3)
+# Set up a development environment in ./.venv: the package (editable) with its dev extra (tests, CLI,
+# numba, Ray, video) and the PPO baselines' [rl] extra, plus the system libraries headless MuJoCo
+# rendering needs (EGL / OSMesa, Mesa on the CPU).
+# Usage: bash scripts/setup.sh [extra ...]     (extras beyond dev and rl, if any)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -20,12 +21,11 @@ fi
 PYTHON="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-extras="dev"
+# torch first, pinned: the CPU build that pip finds locally; a plain "torch" requirement (as in the [rl]
+# extra's range) would otherwise pull a multi-GB CUDA build
+.venv/bin/python -m pip install -q "torch==2.13.0"
+extras="dev,rl"
 for extra in "$@"; do
-  if [ "$extra" = "rl" ]; then
-    # the CPU build of torch that pip finds locally; a plain "torch" requirement pulls a multi-GB CUDA build
-    .venv/bin/python -m pip install -q "torch==2.13.0"
-  fi
   extras="$extras,$extra"
 done
 .venv/bin/python -m pip install -q -e ".[$extras]"
