@@ -177,6 +177,38 @@ def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as exc:
+        parser.error(f"--env-kwargs is not valid JSON ({exc}): {args.env_kwargs!r}")
+    if not isinstance(env_kwargs, dict):
+        parser.error(f"--env-kwargs must be a JSON object such as '{{\"stiffness\": 400}}', got {args.env_kwargs!r}")
+    if args.every < 1:
+        parser.error(f"--every must be >= 1, got {args.every}")
+    if args.fps is not None and not args.fps > 0:
+        parser.error(f"--fps must be > 0, got {args.fps}")
+    try:
+        from impedance_gym.evaluation.episodes import InvalidConfigError
+        from impedance_gym.evaluation.video import record_episode
+
+        result = record_episode(args.env_id, args.policy, args.out, seed=args.seed, env_kwargs=env_kwargs,
+                                width=args.width, height=args.height, camera=args.camera, every=args.every,
+                                fps=args.fps)  # fmt: skip
+    except InvalidConfigError as exc:
+        parser.error(str(exc))
+    except ModuleNotFoundError as exc:
+        if exc.name in ("imageio", "imageio_ffmpeg", "matplotlib"):
+            parser.error(f"{exc.name} is needed for this command: pip install 'impedance-gym[render,cli]'")
+        raise
+    h, w = result["frame_shape"][:2]
+    print(f"wrote {result['path']}: {result['frames']} frames ({w}x{h}) at {result['fps']:g} fps = "
+          f"{result['video_duration']:.2f} s of video for {result['steps']} env steps ({result['sim_time']:.2f} s "
+          f"simulated, {'success' if result['success'] else 'no success'}, peak force {result['peak_force']:.2f} N) "
+          f"in {result['wall_time']:.1f} s wall time")  # fmt: skip
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from impedance_gym.policies import POLICY_NAMES
     from impedance_gym.registration import ENV_IDS
@@ -190,6 +222,51 @@ def _cmd_version(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     from impedance_gym import __version__
 
     print(f"impedance-gym {__version__}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    import os
+    import sys
+
+    from impedance_gym.evaluation.episodes import InvalidConfigError
+    from impedance_gym.evaluation.sweep import format_summary, run_sweep, specs_from_tokens
+
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as exc:
+        parser.error(f"--env-kwargs is not valid JSON ({exc}): {args.env_kwargs!r}")
+    if not isinstance(env_kwargs, dict):
+        parser.error(f"--env-kwargs must be a JSON object such as '{{\"stiffness\": 400}}', got {args.env_kwargs!r}")
+    for option, value in (("--episodes", args.episodes), ("--workers", args.workers), ("--max-steps", args.max_steps)):
+        if value is not None and value < 1:
+            parser.error(f"{option} must be >= 1, got {value}")
+    if args.ray_address and args.backend != "ray":
+        parser.error("--ray-address needs --backend ray")
+    policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+    start = time.perf_counter()
+    try:
+        params = specs_from_tokens(args.sweep_tokens)
+        result = run_sweep(args.env_id, params, args.out, policies=policies, episodes=args.episodes, seed=args.seed,
+                           workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                           env_kwargs=env_kwargs, max_episode_steps=args.max_steps, progress=not args.no_progress,
+                           retry_errors=args.retry_errors, plot=not args.no_plot)  # fmt: skip
+    except InvalidConfigError as exc:
+        parser.error(str(exc))
+    except KeyboardInterrupt:
+        journal = os.path.join(args.out, "journal.jsonl")
+        print(f"interrupted: finished episodes are kept in {journal}; run the same command again to resume",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    points = len(result.summary)
+    print(f"{args.env_id} sweep: {points} point x policy rows, {len(result.results)} episodes "
+          f"({result.executed} run now, {result.skipped} resumed from the journal, {result.errors} errors), "
+          f"seed {args.seed}\n")  # fmt: skip
+    print(format_summary(result.summary, result.param_names))
+    print()
+    for path in result.files.values():
+        print(f"wrote {path}")
+    print(f"({time.perf_counter() - start:.1f} s)")
     return 0
 
 
@@ -223,6 +300,63 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default: ./demo_out)")
     demo.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
     demo.set_defaults(func=_cmd_demo, subparser=demo)
+
+    rd = sub.add_parser("render", help="record one episode to a video (.mp4 or .gif) with a live force chart",
+                        description="Record one episode of a scripted policy to FILE (.mp4 via imageio-ffmpeg, or "
+                        ".gif): the offscreen camera image with a strip chart of the contact force |F| and the "
+                        "task progress beside it.")  # fmt: skip
+    rd.add_argument("env_id", metavar="ENV_ID", help="environment id, e.g. ButtonPress-v0")
+    rd.add_argument("--policy", choices=("moving-goal", "stationary-goal"), default="moving-goal",
+                    help="scripted policy (default: moving-goal)")  # fmt: skip
+    rd.add_argument("--out", required=True, metavar="FILE", help="output video, FILE.mp4 or FILE.gif")
+    rd.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
+    rd.add_argument("--env-kwargs", default="{}", metavar="JSON",
+                    help='kwargs for gymnasium.make as a JSON object, e.g. \'{"stiffness": 400}\'')  # fmt: skip
+    rd.add_argument("--width", type=int, default=None, metavar="PX", help="camera width, <= 640 (default: 480)")
+    rd.add_argument("--height", type=int, default=None, metavar="PX", help="camera height, <= 480 (default: 360)")
+    rd.add_argument("--camera", default=None, metavar="NAME", help="camera: overview (default) or side")
+    rd.add_argument("--every", type=int, default=1, metavar="N", help="write a frame every N env steps (default: 1)")
+    rd.add_argument("--fps", type=float, default=None,
+                    help="frames per second (default: the env's render_fps / N = real time; 50 for N=1)")  # fmt: skip
+    rd.set_defaults(func=_cmd_render, subparser=rd)
+
+    sw = sub.add_parser("sweep", help="sweep env kwargs x policies in parallel (parquet, CSV summary, plots)",
+                        description="Run the scripted policies over a grid of env kwargs, in parallel and "
+                        "resumably; writes DIR/results.parquet (one row per episode), DIR/summary.csv and "
+                        "DIR/success_vs_<param>.png. Each --param is followed by its own --values or "
+                        "--range/--num[/--log]; repeat --param for a grid, e.g. --param stiffness --range 50 1600 "
+                        "--num 6 --log --param ft_noise_std --values 0,0.05. Re-running the same command "
+                        "resumes from DIR/journal.jsonl.")  # fmt: skip
+    sw.add_argument("env_id", metavar="ENV_ID", help="environment id, e.g. ButtonPress-v0")
+    sw.add_argument("--param", dest="sweep_tokens", action="append", type=lambda v: ("param", v), metavar="NAME",
+                    help="an env kwarg to sweep (stiffness, damping, ft_noise_std, friction, ...); repeatable")
+    sw.add_argument("--values", dest="sweep_tokens", action="append", type=lambda v: ("values", v),
+                    metavar="V1,V2,...", help="the values of the preceding --param (numbers, [x,y,z] lists or "
+                    "words; write --values=-1,2 for a leading minus)")  # fmt: skip
+    sw.add_argument("--range", dest="sweep_tokens", action="append", nargs=2, type=lambda v: ("range", v),
+                    metavar=("LOW", "HIGH"), help="the preceding --param from LOW to HIGH (with --num)")
+    sw.add_argument("--num", dest="sweep_tokens", action="append", type=lambda v: ("num", v), metavar="N",
+                    help="number of --range values (both ends included)")
+    sw.add_argument("--log", dest="sweep_tokens", action="append_const", const=("log", True),
+                    help="space the preceding --range geometrically and plot it on a log axis")
+    sw.add_argument("--policies", default="moving-goal,stationary-goal", metavar="P1,P2",
+                    help="comma-separated scripted policies (default: moving-goal,stationary-goal)")
+    sw.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per point x policy (default: 10)")
+    sw.add_argument("--seed", type=int, default=0, metavar="S",
+                    help="base seed; episode seeds hash it with the row (default: 0)")
+    sw.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="parallel episodes (default: the CPU count, or the Ray cluster's CPUs)")
+    sw.add_argument("--out", default="sweep_out", metavar="DIR", help="output folder (default: ./sweep_out)")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local process pool (default) or Ray (pip install 'impedance-gym[ray]')")
+    sw.add_argument("--ray-address", metavar="ADDR", help="connect to this Ray cluster (e.g. auto); default: "
+                    "start a local Ray instance")  # fmt: skip
+    sw.add_argument("--max-steps", type=int, default=None, metavar="N", help="cap every episode at N env steps")
+    sw.add_argument("--env-kwargs", default="{}", metavar="JSON", help="fixed kwargs for gymnasium.make (JSON)")
+    sw.add_argument("--retry-errors", action="store_true", help="re-run journal rows that recorded an error")
+    sw.add_argument("--no-plot", action="store_true", help="skip the success_vs_<param>.png figures")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr, on a TTY)")
+    sw.set_defaults(func=_cmd_sweep, subparser=sw)
 
     for name, func, text in (("list", _cmd_list, "list the environment ids and scripted policies"),
                              ("version", _cmd_version, "print the package version")):  # fmt: skip

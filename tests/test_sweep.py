@@ -1,0 +1,310 @@
+"""impedance-gym sweep: grid and option parsing, seeds, workers, resume, atomic files, errors, Ray, outputs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+import pandas as pd
+import pytest
+
+from impedance_gym.cli import build_parser, main
+from impedance_gym.evaluation.episodes import InvalidConfigError
+from impedance_gym.evaluation.sweep import (
+    JOURNAL,
+    RESULTS,
+    SUMMARY,
+    ParamSpec,
+    SweepTask,
+    atomic_write,
+    episode_seed,
+    expand_grid,
+    parse_values,
+    plan_sweep,
+    run_sweep,
+    run_sweep_episode,
+    specs_from_tokens,
+    value_range,
+    wilson_interval,
+)
+
+ENV = "ButtonPress-v0"
+STEPS = 15  # env steps per episode: enough for force/energy to move, fast enough for a test
+PARAMS = [ParamSpec("stiffness", (100.0, 400.0), log=True), ParamSpec("ft_noise_std", (0, 0.05))]
+POLICIES = ["moving-goal", "stationary-goal"]
+# 2 x 2 points x 2 policies x 2 episodes = 16 rows
+CLI_ARGS = ["sweep", ENV, "--param", "stiffness", "--range", "100", "400", "--num", "2", "--log",
+            "--param", "ft_noise_std", "--values", "0,0.05", "--policies", ",".join(POLICIES), "--episodes", "2",
+            "--seed", "7", "--max-steps", str(STEPS), "--no-progress"]  # fmt: skip
+N_ROWS = 16
+
+
+def sweep(out, workers=1, **kw):
+    kw.setdefault("episodes", 2)
+    return run_sweep(ENV, PARAMS, out, policies=POLICIES, seed=7, workers=workers, max_episode_steps=STEPS,
+                     progress=False, **kw)  # fmt: skip
+
+
+def tokens(argv):
+    return build_parser().parse_args(["sweep", ENV, *argv]).sweep_tokens
+
+
+# -- parsing and the grid ---------------------------------------------------------------------------------------
+def test_parse_values_numbers_lists_words():
+    assert parse_values("50,100,2e2") == [50, 100, 200.0]
+    assert parse_values("0, 0.05") == [0, 0.05]
+    assert parse_values("[0.01,0.01,0],(0,0,0)") == [[0.01, 0.01, 0], [0, 0, 0]]
+    assert parse_values("goal_delta,goal_absolute") == ["goal_delta", "goal_absolute"]
+    for bad in ("", "1,,2", "1x", "NaN", "Infinity", "[1,2"):
+        with pytest.raises(InvalidConfigError):
+            parse_values(bad)
+
+
+def test_value_range_linear_and_log():
+    assert value_range(0, 1, 3) == [0.0, 0.5, 1.0]
+    logs = value_range(50, 1600, 6, log=True)
+    assert logs[0] == 50.0 and logs[-1] == 1600.0 and len(logs) == 6
+    assert [round(b / a, 9) for a, b in zip(logs[:-1], logs[1:], strict=True)] == [2.0] * 5  # geometric: x2 per step
+    assert value_range(3, 3, 1) == [3.0]
+    for args in ((0, 1, 0), (0, 10, 3, True), (1, 1, 2)):
+        with pytest.raises(InvalidConfigError):
+            value_range(*args)
+
+
+def test_cli_tokens_repeated_param_grid():
+    specs = specs_from_tokens(tokens(["--param", "stiffness", "--range", "50", "1600", "--num", "6", "--log",
+                                      "--param", "ft_noise_std", "--values", "0,0.05"]))  # fmt: skip
+    assert [s.name for s in specs] == ["stiffness", "ft_noise_std"]
+    assert specs[0].log and not specs[1].log
+    assert specs[0].values == tuple(value_range(50, 1600, 6, log=True)) and specs[1].values == (0, 0.05)
+    grid = expand_grid(specs)
+    assert len(grid) == 12 and grid[0] == {"stiffness": 50.0, "ft_noise_std": 0}  # first parameter slowest
+    assert grid[1] == {"stiffness": 50.0, "ft_noise_std": 0.05} and grid[-1]["stiffness"] == 1600.0
+    (lin,) = specs_from_tokens(tokens(["--param", "damping", "--num", "3", "--range", "0", "1"]))  # order-free
+    assert lin.values == (0.0, 0.5, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [([], "at least one --param"), (["--values", "1,2"], "must follow the --param"),
+     (["--param", "stiffness"], "needs --values"), (["--param", "stiffness", "--range", "1", "2"], "needs --num"),
+     (["--param", "stiffness", "--values", "1", "--range", "1", "2", "--num", "2"], "not both"),
+     (["--param", "stiffness", "--num", "2"], "needs --range"),
+     (["--param", "stiffness", "--values", "1,1"], "repeated"),
+     (["--param", "stiffness", "--values", "0,1", "--log"], "positive"),
+     (["--param", "stiffness", "--values", "1", "--param", "stiffness", "--values", "2"], "swept twice"),
+     (["--param", "seed", "--values", "1"], "clashes")],
+)  # fmt: skip
+def test_bad_param_groups(argv, needle):
+    with pytest.raises(InvalidConfigError, match=needle):
+        expand_grid(specs_from_tokens(tokens(argv)))
+
+
+def test_seeds_hash_the_row_not_python_hash():
+    s = episode_seed(0, ENV, "moving-goal", {"stiffness": 200, "ft_noise_std": 0.0}, 3)
+    # fixed value: sha256-based, independent of PYTHONHASHSEED, of key order and of 200 vs 200.0
+    assert s == episode_seed(0, ENV, "moving-goal", {"ft_noise_std": 0, "stiffness": 200.0}, 3) == 18413119
+    others = {episode_seed(0, ENV, "moving-goal", {"stiffness": 200}, i) for i in range(50)}
+    assert len(others) == 50 and all(0 <= x < 2**32 for x in others)
+    assert s != episode_seed(1, ENV, "moving-goal", {"stiffness": 200, "ft_noise_std": 0.0}, 3)
+    tasks = plan_sweep(ENV, PARAMS, POLICIES, episodes=2, seed=7)
+    assert len(tasks) == N_ROWS and len({t.key for t in tasks}) == N_ROWS
+    assert [t.seed for t in tasks] == [t.seed for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=2, seed=7)]
+
+
+def test_wilson_interval():
+    low, high = wilson_interval(8, 10)
+    assert low == pytest.approx(0.4902, abs=1e-4) and high == pytest.approx(0.9433, abs=1e-4)
+    assert wilson_interval(0, 5)[0] == 0.0 and wilson_interval(5, 5)[1] == 1.0
+
+
+# -- invalid values fail before anything runs --------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [(["--param", "stiffness", "--values=-1,200"], "stiffness must be"),
+     (["--param", "stifness", "--values", "1,2"], "stifness"),
+     (["--param", "ft_noise_std", "--values", "0,-0.1"], "ft_noise_std"),
+     (["--param", "stiffness", "--values", "200", "--policies", "moving-goal,bogus"], "bogus"),
+     (["--param", "stiffness", "--range", "1", "x", "--num", "2"], "--range needs a number"),
+     (["--param", "stiffness", "--values", "200", "--episodes", "0"], "--episodes"),
+     (["--param", "stiffness", "--values", "200", "--workers", "0"], "--workers")],
+)  # fmt: skip
+def test_invalid_param_exit_2(capsys, tmp_path, argv, needle):
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", ENV, *argv, "--out", str(out), "--no-progress"])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    assert needle in captured.err and "Traceback" not in captured.err and captured.out == ""
+    assert not out.exists()  # nothing ran, nothing written
+
+
+# -- running: workers, outputs, resume ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory):
+    """The 16-row sweep with 1 worker (API)."""
+    out = tmp_path_factory.mktemp("sweep1")
+    result = sweep(out, workers=1)
+    assert result.executed == N_ROWS and result.skipped == 0 and result.errors == 0
+    return out, result
+
+
+def test_two_workers_cli_same_table_and_outputs(baseline, tmp_path, capsys):
+    out1, result1 = baseline
+    out2 = tmp_path / "sweep2"
+    assert main([*CLI_ARGS, "--workers", "2", "--out", str(out2)]) == 0
+    text = capsys.readouterr().out
+    assert "success rate [95% CI]" in text and "16 episodes (16 run now, 0 resumed" in text
+    t1, t2 = pd.read_parquet(out1 / RESULTS), pd.read_parquet(out2 / RESULTS)
+    pd.testing.assert_frame_equal(t1, t2)  # same seeds, same rows, whatever the worker count
+    pd.testing.assert_frame_equal(pd.read_csv(out1 / SUMMARY), pd.read_csv(out2 / SUMMARY))
+
+    assert len(t1) == N_ROWS and t1["error"].isna().all()
+    for col in ("env_id", "policy", "stiffness", "ft_noise_std", "seed", "is_success", "time_to_success",
+                "peak_force", "max_torque_ratio", "energy", "steps", "button_max_travel", "error"):  # fmt: skip
+        assert col in t1.columns, col
+    assert (t1["steps"] == STEPS).all() and (t1["energy"] > 0).all() and (t1["peak_force"] >= 0).all()
+    assert sorted(t1["stiffness"].unique()) == [100.0, 400.0]
+    assert t1["seed"].tolist() == [t.seed for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=2, seed=7)]
+    summary = pd.read_csv(out1 / SUMMARY)
+    assert len(summary) == 8 and (summary["episodes"] == 2).all()
+    assert {"success_rate", "ci_low", "ci_high", "mean_peak_force", "max_peak_force", "max_torque_ratio"} <= set(
+        summary.columns)  # fmt: skip
+    for name in ("stiffness", "ft_noise_std"):
+        png = out2 / f"success_vs_{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not [p for p in os.listdir(out2) if ".tmp-" in p]  # no temporary files left
+
+
+def test_resume_after_kill_runs_only_missing_rows(baseline, tmp_path):
+    out1, result1 = baseline
+    out = tmp_path / "resume"
+    shutil.copytree(out1, out)
+    (out / RESULTS).unlink()
+    lines = (out / JOURNAL).read_text().splitlines(keepends=True)
+    assert len(lines) == N_ROWS
+    # a kill: the last 3 rows never made it, the 4th-last was torn mid-write
+    (out / JOURNAL).write_text("".join(lines[:-4]) + lines[-4][: len(lines[-4]) // 2])
+    result = sweep(out, workers=2)
+    assert result.executed == 4 and result.skipped == N_ROWS - 4
+    pd.testing.assert_frame_equal(result.results, result1.results)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / RESULTS), pd.read_parquet(out1 / RESULTS))
+    again = sweep(out, workers=2, plot=False)  # everything is done: nothing runs
+    assert again.executed == 0 and again.skipped == N_ROWS
+
+
+def test_resume_a_smaller_sweep(baseline, tmp_path):
+    """An interrupted sweep is a subset of its rows: episodes=1 first, then the full command runs the rest."""
+    out1, result1 = baseline
+    out = tmp_path / "partial"
+    first = sweep(out, workers=2, episodes=1, plot=False)
+    assert first.executed == N_ROWS // 2
+    full = sweep(out, workers=2)
+    assert full.executed == N_ROWS // 2 and full.skipped == N_ROWS // 2
+    pd.testing.assert_frame_equal(full.results, result1.results)
+
+
+# -- atomic output ------------------------------------------------------------------------------------------------
+def test_atomic_write_never_leaves_a_truncated_file(tmp_path):
+    target = tmp_path / "results.parquet"
+    pd.DataFrame({"a": [1, 2]}).to_parquet(target)
+    before = target.read_bytes()
+
+    def dies_half_way(path):
+        path.write_bytes(before[:10])  # half a file, then the writer dies
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write(target, dies_half_way)
+    assert target.read_bytes() == before  # the old file is intact
+    assert os.listdir(tmp_path) == ["results.parquet"]  # and the temporary file is gone
+    atomic_write(target, lambda p: pd.DataFrame({"a": [3]}).to_parquet(p))
+    assert pd.read_parquet(target)["a"].tolist() == [3]
+
+
+def test_a_second_sweep_on_a_busy_folder_is_refused(tmp_path):
+    from impedance_gym.evaluation.sweep import _lock_dir
+
+    tmp_path.mkdir(exist_ok=True)
+    held = _lock_dir(tmp_path)  # a running sweep holds the folder
+    try:
+        with pytest.raises(InvalidConfigError, match="another sweep is running"):
+            sweep(tmp_path, workers=1, validate=False)
+    finally:
+        held.close()
+    assert not (tmp_path / JOURNAL).exists()
+
+
+# -- failures in episodes -----------------------------------------------------------------------------------------
+def flaky_episode(task: SweepTask) -> dict:
+    """Raises on one row (stiffness 400, no noise, stationary goal, episode 1); else the normal episode."""
+    if task.params["stiffness"] == 400.0 and task.params["ft_noise_std"] == 0 and task.policy == "stationary-goal" \
+            and task.episode == 1:  # fmt: skip
+        raise RuntimeError("injected failure")
+    return run_sweep_episode(task)
+
+
+def crashing_episode(task: SweepTask) -> dict:
+    """Kills its worker process on one row; the other rows are cheap fakes (no physics)."""
+    if task.params["stiffness"] == 100.0 and task.policy == "moving-goal" and task.episode == 0 \
+            and task.params["ft_noise_std"] == 0.05:  # fmt: skip
+        os._exit(3)
+    return {"key": task.key, "env_id": task.env_id, "policy": task.policy, **task.params, "episode": task.episode,
+            "seed": task.seed, "is_success": True, "steps": 1, "peak_force": 0.0, "max_torque_ratio": 0.0,
+            "energy": 0.0, "error": None}  # fmt: skip
+
+
+def test_episode_that_raises_records_error_and_sweep_goes_on(baseline, tmp_path):
+    out1, result1 = baseline
+    result = sweep(tmp_path / "flaky", workers=2, episode_fn=flaky_episode, plot=False)
+    table = result.results
+    bad = table["error"].notna()
+    assert bad.sum() == 1 and result.errors == 1
+    assert table.loc[bad, "error"].item() == "RuntimeError: injected failure"
+    assert table.loc[bad, "peak_force"].isna().all()
+    good = result1.results[~bad.to_numpy()].reset_index(drop=True)
+    pd.testing.assert_frame_equal(table[~bad].reset_index(drop=True)[good.columns], good)
+    row = result.summary.query("stiffness == 400 and ft_noise_std == 0 and policy == 'stationary-goal'")
+    assert row["episodes"].item() == 1 and row["errors"].item() == 1
+    assert sweep(tmp_path / "flaky", workers=2, plot=False).executed == 0  # an error row is a finished row ...
+    retried = sweep(tmp_path / "flaky", workers=2, plot=False, retry_errors=True)  # ... unless asked to retry
+    assert retried.executed == 1 and retried.errors == 0
+    pd.testing.assert_frame_equal(retried.results, result1.results)
+    # an episode env that raises (a real one, not injected) also gives an error row instead of an exception
+    task = plan_sweep(ENV, [ParamSpec("stiffness", (200.0,))], ["moving-goal"], 1)[0]
+    broken = SweepTask(task.env_id, task.policy, {"stiffness": "soft"}, 0, 1, "k")
+    assert run_sweep_episode(broken)["error"].startswith("InvalidConfigError")
+
+
+def test_worker_process_crash_records_error(tmp_path):
+    result = sweep(tmp_path / "crash", workers=2, episode_fn=crashing_episode, plot=False, validate=False)
+    table = result.results
+    assert len(table) == N_ROWS and result.errors == 1
+    (err,) = table["error"].dropna().tolist()
+    assert "worker process died" in err
+    assert table["is_success"].sum() == N_ROWS - 1
+
+
+# -- Ray ------------------------------------------------------------------------------------------------------------
+def test_ray_backend_gives_the_same_rows(baseline, tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    out1, result1 = baseline
+    result = sweep(tmp_path / "ray", workers=2, backend="ray", plot=False)
+    assert result.executed == N_ROWS
+    pd.testing.assert_frame_equal(result.results, result1.results)
+
+
+def test_ray_backend_without_ray_is_a_clear_error(monkeypatch, tmp_path, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(SystemExit) as exc:
+        main([*CLI_ARGS, "--backend", "ray", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "impedance-gym[ray]" in capsys.readouterr().err
+
+
+def test_journal_rows_are_json_lines(baseline):
+    out1, _ = baseline
+    rows = [json.loads(line) for line in (out1 / JOURNAL).read_text().splitlines()]
+    assert len(rows) == N_ROWS and all("key" in r and "seed" in r for r in rows)
