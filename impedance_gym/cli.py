@@ -209,6 +209,17 @@ def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     return 0
 
 
+def _cmd_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.report import build_report
+
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    start = time.perf_counter()
+    path = build_report(args.out, episodes=args.episodes, workers=args.workers, progress=not args.no_progress)
+    print(f"wrote {path} ({time.perf_counter() - start:.0f} s)")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from impedance_gym.policies import POLICY_NAMES
     from impedance_gym.registration import ENV_IDS
@@ -357,6 +368,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-plot", action="store_true", help="skip the success_vs_<param>.png figures")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr, on a TTY)")
     sw.set_defaults(func=_cmd_sweep, subparser=sw)
+
+    rep = sub.add_parser("report", help="run the thesis's chapter 5 experiments and write a Markdown report",
+                         description="Run the thesis's experiments (button, knob, door, noise) with several seeds "
+                         "and write OUT/report.md with tables and figures (resumable).")  # fmt: skip
+    rep.add_argument("--out", default="reports/thesis", metavar="DIR", help="output folder (default: reports/thesis)")
+    rep.add_argument("--episodes", type=int, default=5, metavar="N", help="seeded episodes per table row (default 5)")
+    rep.add_argument("--workers", type=int, default=None, metavar="N", help="parallel episodes (default: CPU count)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bars")
+    rep.set_defaults(func=_cmd_report, subparser=rep)
 
     for name, func, text in (("list", _cmd_list, "list the environment ids and scripted policies"),
                              ("version", _cmd_version, "print the package version")):  # fmt: skip
