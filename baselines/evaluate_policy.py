@@ -1,0 +1,133 @@
+"""Evaluate a saved PPO model next to the scripted policies on held-out environment stiffness values.
+
+Every policy runs ``--episodes`` episodes at each fixed stiffness in ``--stiffness-values`` (values outside
+the training range included), episode i from seed ``--seed + i`` (the same seeds for every policy), with
+the model's action mode (read from ``run_config.json`` next to the model, or ``--action-mode``). Prints a
+table (success rate, mean/max peak force, max torque ratio) and writes it as CSV (``--out``).
+
+    python baselines/evaluate_policy.py --model runs/button_ppo/best_model.zip --env ButtonPress-v0 \\
+        --stiffness-values 50,100,200,400,800,1600 --episodes 20 --out baselines/results/eval.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+SCRIPTED = ("moving-goal", "stationary-goal")
+COLUMNS = ("policy", "stiffness", "episodes", "success_rate", "mean_peak_force", "max_peak_force",
+           "max_torque_ratio", "mean_time_to_success", "unstable_episodes", "mean_return")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", default=None, help="a saved SB3 PPO model (.zip); omit to evaluate only scripted")
+    p.add_argument("--env", default=None, help="environment id (default: the model's run_config.json, else "
+                                                "ButtonPress-v0)")
+    p.add_argument("--action-mode", default=None, help="default: the model's run_config.json, else goal_delta")
+    p.add_argument("--stiffness-values", default="50,100,200,400,800,1600",
+                   help="comma-separated fixed stiffness values (task units), one block of episodes each")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per policy and stiffness value")
+    p.add_argument("--seed", type=int, default=1000, help="first episode seed (held apart from training seeds)")
+    p.add_argument("--policies", default=",".join(SCRIPTED), help="scripted policies to include ('' for none)")
+    p.add_argument("--stochastic", action="store_true", help="sample PPO actions instead of the mean")
+    p.add_argument("--out", default=None, help="CSV file to write")
+    return p.parse_args(argv)
+
+
+def model_run_config(model: str | None) -> dict[str, Any]:
+    if model is None:
+        return {}
+    for folder in (Path(model).parent, Path(model).parent.parent):
+        file = folder / "run_config.json"
+        if file.is_file():
+            return json.loads(file.read_text())
+    return {}
+
+
+def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed: int, make_scripted=None):
+    import gymnasium
+
+    import impedance_gym  # noqa: F401
+    from impedance_gym.evaluation.episodes import run_episode, summarize
+
+    env = gymnasium.make(env_id, **env_kwargs)
+    try:
+        policy = make_scripted(env) if make_scripted is not None else policy_fn
+        results = [run_episode(env, policy, seed + i) for i in range(episodes)]
+    finally:
+        env.close()
+    return summarize(results)
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    head = f"{'policy':<16}{'stiffness':>10}{'n':>5}{'success':>9}{'peak F mean':>13}{'peak F max':>12}" \
+           f"{'max tau ratio':>15}{'t_success':>11}"
+    lines = [head, "-" * len(head)]
+
+    def num(v, fmt):
+        return format(v, fmt) if v is not None else "-".rjust(int(fmt.split(".")[0]))
+
+    for r in rows:
+        lines.append(f"{r['policy']:<16}{r['stiffness']:>10g}{r['episodes']:>5}{r['success_rate']:>9.0%}"
+                     f"{num(r['mean_peak_force'], '13.2f')}{num(r['max_peak_force'], '12.2f')}"
+                     f"{num(r['max_torque_ratio'], '15.3f')}{num(r['mean_time_to_success'], '11.2f')}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    args = parse_args(argv)
+    from impedance_gym.policies import make_policy
+
+    run = model_run_config(args.model)
+    env_id = args.env or run.get("env", "ButtonPress-v0")
+    mode = args.action_mode or run.get("action_mode", "goal_delta")
+    base_kwargs = {k: v for k, v in run.get("env_kwargs", {}).items() if k != "stiffness"}
+    base_kwargs["action_mode"] = mode
+    values = [float(v) for v in args.stiffness_values.split(",") if v.strip()]
+    if args.episodes < 1 or not values:
+        raise SystemExit("need --episodes >= 1 and at least one stiffness value")
+
+    candidates: list[tuple[str, Any, Any]] = []
+    if args.model:
+        from stable_baselines3 import PPO
+
+        model = PPO.load(args.model, device="cpu")
+        deterministic = not args.stochastic
+
+        def ppo_policy(obs, info):
+            return model.predict(obs, deterministic=deterministic)[0]
+
+        candidates.append(("ppo", ppo_policy, None))
+    for name in [p.strip() for p in args.policies.split(",") if p.strip()]:
+        if name not in SCRIPTED:
+            raise SystemExit(f"unknown scripted policy {name!r}; choose from {SCRIPTED}")
+        candidates.append((name, None, lambda env, name=name: make_policy(name, env)))
+
+    rows = []
+    for name, fn, make in candidates:
+        for k in values:
+            summary = evaluate_block(env_id, {**base_kwargs, "stiffness": k}, fn, args.episodes, args.seed, make)
+            row = {"policy": name, "stiffness": k, "episodes": args.episodes,
+                   **{c: summary[c] for c in COLUMNS[3:]}}
+            rows.append(row)
+            print(f"{name} k={k:g}: success {row['success_rate']:.0%}", file=sys.stderr, flush=True)
+    train_range = run.get("env_kwargs", {}).get("stiffness")
+    print(f"{env_id} ({mode}), {args.episodes} episodes per cell, seeds {args.seed}..{args.seed + args.episodes - 1}"
+          + (f", PPO trained on stiffness {train_range}" if train_range else ""))
+    print(format_table(rows))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
