@@ -135,7 +135,8 @@ def test_info_keys():
         assert key in info
     assert info["ee_wrench"].shape == (6,)
     assert info["goal_pose"].shape == (4, 4) and info["ee_pose"].shape == (4, 4)
-    assert "reward_reach" in info and "reward_press" in info
+    for term in ("reward_shaping", "reward_success", "reward_ctrl", "reward_potential"):
+        assert term in info
 
 
 def test_unstable_physics_truncates_with_flag_and_finite_observation(tmp_path, monkeypatch):
@@ -204,3 +205,32 @@ def test_render_rgb_array_shows_the_scene():
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
     assert frame.std() > 10  # not blank
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
+
+
+def _episode_return(hold: bool) -> tuple[float, dict, float, float]:
+    from impedance_gym.policies import make_policy
+
+    env = make(stiffness=300.0)
+    policy = make_policy("moving-goal", env)
+    if hold:  # never sense the end of travel: press and keep pressing
+        policy.stall_ratio = -1.0
+        policy.force_limit = np.inf
+    obs, info = env.reset(seed=0)
+    phi0 = env.unwrapped.potential()
+    total = ctrl = 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+        total += reward
+        ctrl += info["reward_ctrl"]
+        if terminated or truncated:
+            return total, info, phi0, ctrl
+
+
+def test_dense_reward_prefers_press_and_release_to_holding_and_telescopes():
+    success_return, success_info, phi0, ctrl = _episode_return(hold=False)
+    assert success_info["is_success"]
+    # potential-based shaping: the return is Phi_end - Phi_0 + 10 success - sum(ctrl)
+    assert success_return == pytest.approx(success_info["reward_potential"] - phi0 + 10.0 - ctrl, abs=1e-9)
+    hold_return, hold_info, _, _ = _episode_return(hold=True)
+    assert hold_info["pressed"] and not hold_info["is_success"]
+    assert hold_return < success_return - 5.0

@@ -56,10 +56,14 @@ class ButtonPressEnv(InteractionEnv):
     | 45 | button travel so far | m |
 
     ## Rewards
-    ``dense`` (default): ``reach + 2 press + 2 pressed + 10 success - ctrl`` with
-    ``reach = tolerance(|tip - cap top|, (0, 3 mm), margin 0.1 m)``, ``press`` = travel / full travel,
-    ``pressed`` = 1 once the button has been pressed, ``success`` = 1 on the success step and
-    ``ctrl = max(0, max_torque_ratio - 0.8)``; each term is in ``info["reward_<term>"]``.
+    ``dense`` (default): potential-based shaping plus the success bonus,
+    ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl``, so the shaping telescopes over an episode and cannot
+    be farmed (holding the button down earns nothing; pressing and letting go earns the bonus).
+    ``Phi = reach + 2 press`` before the button has been pressed and ``Phi = 5 + 2 (1 - press)`` after,
+    with ``reach = tolerance(|tip - cap top|, (0, 3 mm), margin 0.1 m)`` and ``press`` = travel / full
+    travel; ``success`` = 1 on the success step; ``ctrl = min(1, max(0, max_torque_ratio - 0.9))``, a
+    bounded penalty for commanding beyond 90 % of a peak torque. ``info["reward_shaping"]``,
+    ``info["reward_success"]``, ``info["reward_ctrl"]`` hold the terms and ``info["reward_potential"]`` Phi.
     ``sparse``: 1 on the success step, else 0.
 
     ## Success (``info["is_success"]``)
@@ -114,6 +118,7 @@ class ButtonPressEnv(InteractionEnv):
         self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
         self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
         self.env_stiffness = self.stiffness_range[0]
+        self._potential = 0.0
         self._place_button(BUTTON_NOMINAL_POS.copy(), np.array([0.0, 0.0, -1.0]))
 
     # -- geometry the policy may know -------------------------------------------------------------
@@ -172,18 +177,31 @@ class ButtonPressEnv(InteractionEnv):
         obs[6] = self.button_travel
         return obs
 
+    def potential(self) -> float:
+        """Phi of the dense reward (see the class docstring): rises along approach, press and release."""
+        press = min(max(self.button_travel / self.travel, 0.0), 1.0)
+        if self.pressed:
+            return 5.0 + 2.0 * (1.0 - press)
+        tip = self.data.site_xpos[self.arm.ee_site]
+        return tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.1) + 2.0 * press
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        self._potential = self.potential()
+        return obs, info
+
     def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
         travel = self.button_travel
         success = self.pressed and travel <= RELEASED_FRACTION * self.travel
-        tip = self.data.site_xpos[self.arm.ee_site]
+        potential = self.potential()
         terms = {
-            "reach": tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.1),
-            "press": min(max(travel / self.travel, 0.0), 1.0),
-            "pressed": float(self.pressed),
+            "shaping": potential - self._potential,
             "success": float(success),
-            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
+            "ctrl": min(1.0, max(0.0, self.max_torque_ratio_step - 0.9)),
+            "potential": potential,
         }
-        reward = terms["reach"] + 2 * terms["press"] + 2 * terms["pressed"] + 10 * terms["success"] - terms["ctrl"]
+        self._potential = potential
+        reward = terms["shaping"] + 10.0 * terms["success"] - terms["ctrl"]
         info = {
             "is_success": bool(success),
             "pressed": bool(self.pressed),
