@@ -30,6 +30,7 @@ MAX_GOAL_ROTATION_STEP = 0.05  # rad per env step at |action| = 1
 MAX_GOAL_OFFSET = 0.10  # m: x_d is kept within this distance of the hand
 MAX_GOAL_ANGLE = 0.5  # rad: and within this angle of the hand's orientation
 GOAL_ABSOLUTE_ANGLE = math.pi  # goal_absolute: a[3:6] * pi is a rotation vector from the task's nominal orientation
+SUCCESS_BONUS = 10.0  # dense reward on the success step
 GRASP_POSITION_TOLERANCE = 0.01  # m
 GRASP_ANGLE_TOLERANCE = 0.25  # rad
 STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
@@ -193,6 +194,7 @@ class InteractionEnv(gym.Env):
         self._measured_wrench = np.zeros(6)
         self._last_obs: np.ndarray | None = None
         self._kp_scale = np.ones(6)
+        self._potential = 0.0
         self._runner: SubstepRunner | None = None
         self.qpos_max = np.zeros(0)
 
@@ -301,9 +303,32 @@ class InteractionEnv(gym.Env):
     grasp_body: str | None = None
     grasp_site: str | None = None
 
-    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
-        """(reward, reward terms, task info) after an env step; info must hold 'is_success'."""
+    def potential(self) -> float:
+        """Phi of the dense reward: grows along the task's intended progress (approach, grasp/press, ...)."""
         raise NotImplementedError
+
+    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
+        """(penalty terms >= 0 subtracted from the dense reward, task info holding 'is_success')."""
+        raise NotImplementedError
+
+    def _dense_reward(self, success: bool, penalties: dict[str, float]) -> tuple[float, dict[str, float]]:
+        """Potential-based shaping (Ng et al. 1999) plus the success bonus and a bounded torque penalty.
+
+        ``reward = (Phi_t - Phi_t-1) + SUCCESS_BONUS * success - ctrl - sum(penalties)``: the shaping
+        telescopes over an episode, so no state can be farmed by staying in it; ``ctrl`` =
+        min(1, max(0, max_torque_ratio - 0.9)) for commanding beyond 90 % of a peak torque.
+        """
+        potential = self.potential()
+        terms = {
+            "shaping": potential - self._potential,
+            "success": float(success),
+            "ctrl": min(1.0, max(0.0, self.max_torque_ratio_step - 0.9)),
+            **penalties,
+        }
+        self._potential = potential
+        reward = terms["shaping"] + SUCCESS_BONUS * terms["success"] - terms["ctrl"] - sum(penalties.values())
+        terms["potential"] = potential
+        return reward, terms
 
     # -- Gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -329,6 +354,7 @@ class InteractionEnv(gym.Env):
         self.unstable = False
         obs = self._observation()
         self._last_obs = obs
+        self._potential = self.potential()
         return obs, self._info(task_info, step_ratio=0.0, saturated=False)
 
     def step(self, action):
@@ -350,7 +376,8 @@ class InteractionEnv(gym.Env):
             return self._last_obs.copy(), 0.0, False, True, info
         obs = self._observation()
         self._last_obs = obs
-        reward, terms, task_info = self.task_evaluate()
+        penalties, task_info = self.task_evaluate()
+        reward, terms = self._dense_reward(bool(task_info["is_success"]), penalties)
         if self.reward_type == "sparse":
             reward = float(task_info["is_success"])
         info = self._info(task_info, step_ratio=step_ratio, saturated=saturated)

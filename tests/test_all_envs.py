@@ -157,3 +157,21 @@ def test_scripted_policies_never_read_the_stiffness(env_id):
             obs, _, _, _, info = env.step(a)
         actions.append(np.array(first))
     np.testing.assert_array_equal(actions[0], actions[1])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_dense_reward_telescopes(env_id):
+    """Potential-based shaping: the dense return is Phi_end - Phi_0 + 10 success - sum(costs)."""
+    env = gym.make(env_id)
+    policy = make_policy("moving-goal", env)
+    obs, info = env.reset(seed=2)
+    phi0 = env.unwrapped.potential()
+    total = costs = 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+        total += reward
+        costs += info["reward_ctrl"] + info.get("reward_arc", 0.0)
+        if terminated or truncated:
+            break
+    assert info["is_success"]
+    assert total == pytest.approx(info["reward_potential"] - phi0 + 10.0 - costs, abs=1e-9)

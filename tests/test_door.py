@@ -195,7 +195,7 @@ def test_observation_layout_and_info():
     np.testing.assert_allclose(ob.knob_pos, u.knob_pos, atol=1e-12)
     np.testing.assert_allclose(ob.knob_axis, u.knob_pose()[:3, 2], atol=1e-12)
     for key in ("door_angle", "hinge_torque", "arc_deviation", "arc_deviation_max", "is_success",
-                "reward_reach", "reward_open", "reward_arc"):
+                "reward_shaping", "reward_potential", "reward_arc"):
         assert key in info
 
 

@@ -188,7 +188,7 @@ def test_observation_layout_matches_the_state():
     np.testing.assert_allclose(u.data.site_xmat[u._grasp[1]][2::3], u.knob_axis, atol=1e-9)  # site z = axis
     assert obs[KNOB_OBS["knob_angle"]] == info["knob_angle"] == u.knob_angle
     assert obs[KNOB_OBS["grasped"]] == 0.0
-    assert {"reward_reach", "reward_grasp", "reward_turn", "reward_success", "reward_ctrl"} <= set(info)
+    assert {"reward_shaping", "reward_potential", "reward_success", "reward_ctrl"} <= set(info)
     sparse = make(reward_type="sparse")
     sparse.reset(seed=0)
     assert sparse.step(np.zeros(7))[1] == 0.0

@@ -56,7 +56,7 @@ class ButtonPressEnv(InteractionEnv):
     | 45 | button travel so far | m |
 
     ## Rewards
-    ``dense`` (default): potential-based shaping plus the success bonus,
+    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl``, so the shaping telescopes over an episode and cannot
     be farmed (holding the button down earns nothing; pressing and letting go earns the bonus).
     ``Phi = reach + 2 press`` before the button has been pressed and ``Phi = 5 + 2 (1 - press)`` after,
@@ -118,7 +118,6 @@ class ButtonPressEnv(InteractionEnv):
         self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
         self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
         self.env_stiffness = self.stiffness_range[0]
-        self._potential = 0.0
         self._place_button(BUTTON_NOMINAL_POS.copy(), np.array([0.0, 0.0, -1.0]))
 
     # -- geometry the policy may know -------------------------------------------------------------
@@ -185,23 +184,10 @@ class ButtonPressEnv(InteractionEnv):
         tip = self.data.site_xpos[self.arm.ee_site]
         return tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.1) + 2.0 * press
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        obs, info = super().reset(seed=seed, options=options)
-        self._potential = self.potential()
-        return obs, info
-
-    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         travel = self.button_travel
         success = self.pressed and travel <= RELEASED_FRACTION * self.travel
-        potential = self.potential()
-        terms = {
-            "shaping": potential - self._potential,
-            "success": float(success),
-            "ctrl": min(1.0, max(0.0, self.max_torque_ratio_step - 0.9)),
-            "potential": potential,
-        }
-        self._potential = potential
-        reward = terms["shaping"] + 10.0 * terms["success"] - terms["ctrl"]
+
         info = {
             "is_success": bool(success),
             "pressed": bool(self.pressed),
@@ -211,4 +197,4 @@ class ButtonPressEnv(InteractionEnv):
             "button_pos": self.button_pos.copy(),
             "button_axis": self.button_axis.copy(),
         }
-        return reward, terms, info
+        return {}, info

@@ -81,11 +81,13 @@ class DoorOpenEnv(InteractionEnv):
     | 53 | grasped flag (1 = the weld is engaged) | - |
 
     ## Rewards
-    ``dense`` (default): ``reach + grasped + 2 open + 10 success - ctrl - arc`` with
-    ``reach = tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``, ``grasped`` = 1 while grasped,
-    ``open`` = door angle / target angle (clipped to [0, 1], counted only while grasped), ``success`` = 1 on
-    the success step, ``ctrl = max(0, max_torque_ratio - 0.8)`` and ``arc = min(1, arc_deviation / 0.05 m)``
-    while grasped; each term is in ``info["reward_<term>"]``. ``sparse``: 1 on the success step, else 0.
+    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
+    ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl - arc`` with ``Phi = reach`` before the grasp
+    (``tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 2 open`` while grasped
+    (``open`` = door angle / target angle, clipped to [0, 1]); ``ctrl = min(1, max(0, max_torque_ratio -
+    0.9))`` and the per-step cost ``arc = min(1, arc_deviation / 0.05 m)`` while grasped. The terms are in
+    ``info["reward_<term>"]`` (shaping, success, ctrl, arc, potential). ``sparse``: 1 on the success step,
+    else 0.
 
     ## Success (``info["is_success"]``)
     The door angle is at least ``target_angle`` while the hand holds the knob (``info["grasped"]``).
@@ -235,24 +237,20 @@ class DoorOpenEnv(InteractionEnv):
         obs[14] = float(self.grasped)
         return obs
 
-    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+    def potential(self) -> float:
+        """Phi = reach before the grasp; 2 + 2 open while grasped (open = angle / target angle)."""
+        if self.grasped:
+            return 2.0 + 2.0 * min(max(self.door_angle / self.target_angle, 0.0), 1.0)
+        tip = self.data.site_xpos[self.arm.ee_site]
+        return tolerance(math.dist(tip, self.data.site_xpos[self._knob]), (0.0, 0.005), 0.2)
+
+    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.door_angle
         success = self.grasped and angle >= self.target_angle
-        tip = self.data.site_xpos[self.arm.ee_site]
         deviation = self.arc_deviation
         if self.grasped:
             self.arc_deviation_max = max(self.arc_deviation_max, deviation)
-        grasped = float(self.grasped)
-        terms = {
-            "reach": tolerance(math.dist(tip, self.data.site_xpos[self._knob]), (0.0, 0.005), 0.2),
-            "grasped": grasped,
-            "open": grasped * min(max(angle / self.target_angle, 0.0), 1.0),
-            "success": float(success),
-            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
-            "arc": grasped * min(1.0, deviation / 0.05),
-        }
-        reward = (terms["reach"] + terms["grasped"] + 2 * terms["open"] + 10 * terms["success"]
-                  - terms["ctrl"] - terms["arc"])
+        penalties = {"arc": float(self.grasped) * min(1.0, deviation / 0.05)}
         info = {
             "is_success": bool(success),
             "env_stiffness": self.env_stiffness,
@@ -263,4 +261,4 @@ class DoorOpenEnv(InteractionEnv):
             "arc_deviation_max": self.arc_deviation_max,
             **self._geometry_info(),
         }
-        return reward, terms, info
+        return penalties, info

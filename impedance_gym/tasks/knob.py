@@ -101,10 +101,11 @@ class KnobTurnEnv(InteractionEnv):
     | 49 | grasped (weld on) | 0 or 1 |
 
     ## Rewards
-    ``dense`` (default): ``reach + grasp + 4 turn + 10 success - ctrl`` with
-    ``reach = tolerance(|tip - grasp point|, (0, 5 mm), margin 0.2 m)``, ``grasp`` = 1 while grasped,
-    ``turn`` = knob angle / range (0 unless grasped), ``success`` = 1 on the success step and
-    ``ctrl = max(0, max_torque_ratio - 0.8)``; each term is in ``info["reward_<term>"]``.
+    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
+    ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl`` with ``Phi = reach`` before the grasp
+    (``tolerance(|tip - grasp point|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 4 turn`` while grasped
+    (``turn`` = knob angle / range); ``ctrl = min(1, max(0, max_torque_ratio - 0.9))``. The terms are in
+    ``info["reward_shaping"]``, ``["reward_success"]``, ``["reward_ctrl"]``, ``["reward_potential"]``.
     ``sparse``: 1 on the success step, else 0.
 
     ## Success (``info["is_success"]``)
@@ -211,18 +212,16 @@ class KnobTurnEnv(InteractionEnv):
         obs[10] = float(self.grasped)
         return obs
 
-    def task_evaluate(self) -> tuple[float, dict[str, float], dict[str, Any]]:
+    def potential(self) -> float:
+        """Phi = reach + grasped + 4 turn (turn = angle / range while grasped)."""
+        if self.grasped:
+            return 2.0 + 4.0 * min(max(self.knob_angle / self.max_angle, 0.0), 1.0)
+        tip = self.data.site_xpos[self.arm.ee_site]
+        return tolerance(math.dist(tip, self.grasp_point), (0.0, 0.005), 0.2)
+
+    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.knob_angle
         success = self.grasped and angle >= TURNED_FRACTION * self.max_angle
-        tip = self.data.site_xpos[self.arm.ee_site]
-        terms = {
-            "reach": tolerance(math.dist(tip, self.grasp_point), (0.0, 0.005), 0.2),
-            "grasp": float(self.grasped),
-            "turn": min(max(angle / self.max_angle, 0.0), 1.0) if self.grasped else 0.0,
-            "success": float(success),
-            "ctrl": max(0.0, self.max_torque_ratio_step - 0.8),
-        }
-        reward = terms["reach"] + terms["grasp"] + 4 * terms["turn"] + 10 * terms["success"] - terms["ctrl"]
         info = {
             "is_success": bool(success),
             "env_stiffness": self.env_stiffness,
@@ -231,4 +230,4 @@ class KnobTurnEnv(InteractionEnv):
             "knob_centre": self.knob_centre.copy(),
             "knob_axis": self.knob_axis.copy(),
         }
-        return reward, terms, info
+        return {}, info
