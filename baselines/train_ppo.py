@@ -129,8 +129,9 @@ def main(argv: list[str] | None = None) -> Path:
     resolved = {"env": args.env, "action_mode": args.action_mode, "env_kwargs": env_kwargs, "seed": args.seed,
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
                 "checkpoint_freq": ckpt_freq, "ppo": ppo_kwargs,
-                "config_file": str(args.config or config_path(args.env, args.action_mode)),
-                "command": [sys.executable, *sys.argv]}
+                # relative paths: run configs get committed and must not name this machine's folders
+                "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
+                "command": ["python", *sys.argv]}
     (out / "run_config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
 
     vec_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
