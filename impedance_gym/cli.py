@@ -81,15 +81,21 @@ def _summary_text(s: dict[str, Any]) -> str:
     return "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
 
 
-def _cmd_evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from impedance_gym.evaluation.episodes import InvalidConfigError, evaluate
-
+def _env_kwargs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """``--env-kwargs`` as a dict, or an argparse error (exit code 2)."""
     try:
         env_kwargs = json.loads(args.env_kwargs)
     except json.JSONDecodeError as exc:
         parser.error(f"--env-kwargs is not valid JSON ({exc}): {args.env_kwargs!r}")
     if not isinstance(env_kwargs, dict):
         parser.error(f"--env-kwargs must be a JSON object such as '{{\"stiffness\": 400}}', got {args.env_kwargs!r}")
+    return env_kwargs
+
+
+def _cmd_evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.episodes import InvalidConfigError, evaluate
+
+    env_kwargs = _env_kwargs(args, parser)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     progress = not args.no_progress
@@ -178,12 +184,7 @@ def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    try:
-        env_kwargs = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as exc:
-        parser.error(f"--env-kwargs is not valid JSON ({exc}): {args.env_kwargs!r}")
-    if not isinstance(env_kwargs, dict):
-        parser.error(f"--env-kwargs must be a JSON object such as '{{\"stiffness\": 400}}', got {args.env_kwargs!r}")
+    env_kwargs = _env_kwargs(args, parser)
     if args.every < 1:
         parser.error(f"--every must be >= 1, got {args.every}")
     if args.fps is not None and not args.fps > 0:
@@ -243,12 +244,7 @@ def _cmd_sweep(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     from impedance_gym.evaluation.episodes import InvalidConfigError
     from impedance_gym.evaluation.sweep import format_summary, run_sweep, specs_from_tokens
 
-    try:
-        env_kwargs = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as exc:
-        parser.error(f"--env-kwargs is not valid JSON ({exc}): {args.env_kwargs!r}")
-    if not isinstance(env_kwargs, dict):
-        parser.error(f"--env-kwargs must be a JSON object such as '{{\"stiffness\": 400}}', got {args.env_kwargs!r}")
+    env_kwargs = _env_kwargs(args, parser)
     for option, value in (("--episodes", args.episodes), ("--workers", args.workers), ("--max-steps", args.max_steps)):
         if value is not None and value < 1:
             parser.error(f"{option} must be >= 1, got {value}")
