@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import copy
-import os
 import pickle
 import warnings
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from support import gl_unavailable
 
 import impedance_gym
 from impedance_gym.policies import make_policy
@@ -120,10 +119,9 @@ def test_async_vector_env(env_id):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_render(env_id):
-    try:
-        mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
-    except Exception as exc:  # noqa: BLE001 - any GL failure means "no backend here"
-        pytest.skip(f"no headless GL backend (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}")
+    reason = gl_unavailable()
+    if reason:
+        pytest.skip(reason)
     env = gym.make(env_id, render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     frame = env.render()

@@ -8,6 +8,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from support import run_scripted
 
 import impedance_gym  # noqa: F401
 from impedance_gym import se3
@@ -24,15 +25,7 @@ def make(**kwargs):
 
 
 def run(policy_name: str, seed: int = 0, **env_kwargs):
-    env = make(**env_kwargs)
-    policy = make_policy(policy_name, env)
-    obs, info = env.reset(seed=seed)
-    phases = set()
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs, info))
-        phases.add(policy.phase)
-        if terminated or truncated:
-            return info, phases
+    return run_scripted("DoorOpen-v0", policy_name, seed, **env_kwargs)
 
 
 def grasp(env, seed: int = 0):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import os
 import pickle
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from support import gl_unavailable
 
 import impedance_gym
 from impedance_gym.env import MAX_GOAL_OFFSET, OBS
@@ -184,18 +184,8 @@ def test_async_vector_env_with_two_workers():
         envs.close()
 
 
-def _gl_available() -> str | None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    try:
-        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
-        r.close()
-        return None
-    except Exception as exc:  # noqa: BLE001 - any GL failure means "no backend here"
-        return f"no headless GL backend (MUJOCO_GL={os.environ['MUJOCO_GL']}): {exc}"
-
-
 def test_render_rgb_array_shows_the_scene():
-    reason = _gl_available()
+    reason = gl_unavailable()
     if reason:
         pytest.skip(reason)
     env = make(render_mode="rgb_array", width=160, height=120)

@@ -4,21 +4,14 @@ from __future__ import annotations
 
 import gymnasium as gym
 import pytest
+from support import run_scripted
 
 import impedance_gym  # noqa: F401
 from impedance_gym.policies import make_policy
 
 
 def run(policy_name: str, seed: int = 0, **env_kwargs):
-    env = gym.make("ButtonPress-v0", **env_kwargs)
-    policy = make_policy(policy_name, env)
-    obs, info = env.reset(seed=seed)
-    phases = set()
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs, info))
-        phases.add(policy.phase)
-        if terminated or truncated:
-            return info, phases
+    return run_scripted("ButtonPress-v0", policy_name, seed, **env_kwargs)
 
 
 @pytest.mark.parametrize("stiffness", [200.0, 400.0])

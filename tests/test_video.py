@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
-import mujoco
 import numpy as np
 import pytest
 
@@ -12,6 +9,7 @@ pytest.importorskip("imageio_ffmpeg", reason="the render extra (imageio, imageio
 pytest.importorskip("matplotlib", reason="matplotlib (cli extra) is not installed")
 
 import imageio.v2 as imageio  # noqa: E402
+from support import gl_unavailable  # noqa: E402
 
 from impedance_gym.cli import main  # noqa: E402
 from impedance_gym.evaluation.episodes import InvalidConfigError  # noqa: E402
@@ -20,17 +18,7 @@ from impedance_gym.evaluation.video import ForceChart, record_episode  # noqa: E
 W, H = 160, 120  # small camera frames keep the software-GL rendering quick
 
 
-def _gl_unavailable() -> str | None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    try:
-        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
-        r.close()
-        return None
-    except Exception as exc:  # noqa: BLE001 - any GL failure means "no backend here"
-        return f"no headless GL backend (MUJOCO_GL={os.environ['MUJOCO_GL']}): {exc}"
-
-
-_NO_GL = _gl_unavailable()
+_NO_GL = gl_unavailable()
 needs_gl = pytest.mark.skipif(_NO_GL is not None, reason=_NO_GL or "")
 CAPPED = {"max_episode_steps": 30, "button_pos_range": [0.0, 0.0, 0.0]}
 
