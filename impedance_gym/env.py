@@ -31,6 +31,9 @@ MAX_GOAL_OFFSET = 0.10  # m: x_d is kept within this distance of the hand
 MAX_GOAL_ANGLE = 0.5  # rad: and within this angle of the hand's orientation
 GOAL_ABSOLUTE_ANGLE = math.pi  # goal_absolute: a[3:6] * pi is a rotation vector from the task's nominal orientation
 SUCCESS_BONUS = 10.0  # dense reward on the success step
+# weight of the per-step torque penalty: at most 0.1 per step, so that saturating now and then (contact impacts)
+# costs less than the task's shaping pays, while saturating for a whole episode (pushing into the desk) costs more
+CTRL_WEIGHT = 0.1
 GRASP_POSITION_TOLERANCE = 0.01  # m
 GRASP_ANGLE_TOLERANCE = 0.25  # rad
 STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
@@ -316,13 +319,13 @@ class InteractionEnv(gym.Env):
 
         ``reward = (Phi_t - Phi_t-1) + SUCCESS_BONUS * success - ctrl - sum(penalties)``: the shaping
         telescopes over an episode, so no state can be farmed by staying in it; ``ctrl`` =
-        min(1, max(0, max_torque_ratio - 0.9)) for commanding beyond 90 % of a peak torque.
+        CTRL_WEIGHT min(1, max(0, max_torque_ratio - 0.9)) for commanding beyond 90 % of a peak torque.
         """
         potential = self.potential()
         terms = {
             "shaping": potential - self._potential,
             "success": float(success),
-            "ctrl": min(1.0, max(0.0, self.max_torque_ratio_step - 0.9)),
+            "ctrl": CTRL_WEIGHT * min(1.0, max(0.0, self.max_torque_ratio_step - 0.9)),
             **penalties,
         }
         self._potential = potential

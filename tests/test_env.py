@@ -117,13 +117,35 @@ def test_observation_layout_matches_the_state():
     for _ in range(5):
         obs, *_ = env.step(np.array([0.3, 0.0, -0.2, 0.0, 0.0, 0.0]))
     u = env.unwrapped
-    assert env.observation_space.shape == (46,)
+    assert env.observation_space.shape == (47,)
     np.testing.assert_allclose(obs[OBS["qpos"]], u.data.qpos[:7])
     np.testing.assert_allclose(obs[OBS["hand_pos"]], u.data.site_xpos[u.arm.ee_site], atol=1e-12)
     rot = u.data.site_xmat[u.arm.ee_site].reshape(3, 3)
     np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_pos"]], rot.T @ (u.button_top - obs[OBS["hand_pos"]]))
     np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_axis"]], rot.T @ u.button_axis)
     np.testing.assert_allclose(obs[OBS["goal_rel_pos"]], rot.T @ (u.goal_pos - obs[OBS["hand_pos"]]), atol=1e-12)
+
+
+def test_pressed_latch_is_observed():
+    """The reward and success depend on whether the button has been pressed; the observation carries it."""
+    from impedance_gym.policies import make_policy
+
+    env = make(stiffness=200.0)
+    obs, info = env.reset(seed=0)
+    policy = make_policy("moving-goal", env)
+    seen = []
+    while True:
+        assert obs[BUTTON_OBS["pressed"]] == float(info.get("pressed", False))
+        seen.append((obs[BUTTON_OBS["pressed"]], obs[BUTTON_OBS["button_travel"]]))
+        obs, _, term, trunc, info = env.step(policy(obs, info))
+        if term or trunc:
+            break
+    assert info["is_success"]
+    seen.append((obs[BUTTON_OBS["pressed"]], obs[BUTTON_OBS["button_travel"]]))  # the success step
+    flags = np.array([f for f, _ in seen])
+    assert flags[0] == 0.0 and flags[-1] == 1.0 and np.all(np.diff(flags) >= 0)  # latches once
+    # the released button looks like the untouched one except for the flag
+    assert seen[-1][1] < 0.2 * env.unwrapped.travel and seen[0][1] < 0.2 * env.unwrapped.travel
 
 
 def test_info_keys():
@@ -176,7 +198,7 @@ def test_async_vector_env_with_two_workers():
     envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ButtonPress-v0")] * 2)
     try:
         obs, infos = envs.reset(seed=[0, 1])
-        assert obs.shape == (2, 46)
+        assert obs.shape == (2, 47)
         for _ in range(3):
             obs, rewards, terms, truncs, infos = envs.step(np.zeros((2, 6), dtype=np.float32))
         assert np.all(np.isfinite(obs)) and rewards.shape == (2,)

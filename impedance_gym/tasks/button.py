@@ -20,7 +20,12 @@ RELEASED_FRACTION = 0.20  # released: travel back below 20 % of the full travel 
 
 
 # task part of the observation, after the shared part (impedance_gym.env.OBS)
-BUTTON_OBS = {"button_rel_pos": slice(39, 42), "button_rel_axis": slice(42, 45), "button_travel": 45}
+BUTTON_OBS = {
+    "button_rel_pos": slice(39, 42),
+    "button_rel_axis": slice(42, 45),
+    "button_travel": 45,
+    "pressed": 46,
+}
 
 
 class ButtonPressEnv(InteractionEnv):
@@ -46,7 +51,7 @@ class ButtonPressEnv(InteractionEnv):
     Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (46,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):
+    ``Box(-inf, inf, (47,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):
 
     | index | content | unit / frame |
     |---|---|---|
@@ -54,14 +59,15 @@ class ButtonPressEnv(InteractionEnv):
     | 39-41 | button cap top (at rest) relative to the hand | m, hand frame |
     | 42-44 | button axis (press direction) | unit vector, hand frame |
     | 45 | button travel so far | m |
+    | 46 | pressed: 1 once the travel has reached 95 % this episode (``info["pressed"]``), else 0 | flag |
 
     ## Rewards
     ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl``, so the shaping telescopes over an episode and cannot
     be farmed (holding the button down earns nothing; pressing and letting go earns the bonus).
     ``Phi = reach + 2 press`` before the button has been pressed and ``Phi = 5 + 2 (1 - press)`` after,
-    with ``reach = tolerance(|tip - cap top|, (0, 3 mm), margin 0.1 m)`` and ``press`` = travel / full
-    travel; ``success`` = 1 on the success step; ``ctrl = min(1, max(0, max_torque_ratio - 0.9))``, a
+    with ``reach = tolerance(|tip - cap top|, (0, 3 mm), margin 0.2 m)`` and ``press`` = travel / full
+    travel; ``success`` = 1 on the success step; ``ctrl = 0.1 min(1, max(0, max_torque_ratio - 0.9))``, a
     bounded penalty for commanding beyond 90 % of a peak torque. ``info["reward_shaping"]``,
     ``info["reward_success"]``, ``info["reward_ctrl"]`` hold the terms and ``info["reward_potential"]`` Phi.
     ``sparse``: 1 on the success step, else 0.
@@ -95,7 +101,7 @@ class ButtonPressEnv(InteractionEnv):
     """
 
     scene_file = "button_press.xml"
-    task_obs_size = 7
+    task_obs_size = 8
 
     def __init__(
         self,
@@ -174,6 +180,7 @@ class ButtonPressEnv(InteractionEnv):
         obs[:3] = hand_rot.T @ (self.button_top - hand_pos)
         obs[3:6] = hand_rot.T @ self.button_axis
         obs[6] = self.button_travel
+        obs[7] = float(self.pressed)  # the latch the reward and success depend on: keeps the MDP Markov
         return obs
 
     def potential(self) -> float:
@@ -182,7 +189,7 @@ class ButtonPressEnv(InteractionEnv):
         if self.pressed:
             return 5.0 + 2.0 * (1.0 - press)
         tip = self.data.site_xpos[self.arm.ee_site]
-        return tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.1) + 2.0 * press
+        return tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.2) + 2.0 * press
 
     def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         travel = self.button_travel

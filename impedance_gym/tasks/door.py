@@ -84,7 +84,7 @@ class DoorOpenEnv(InteractionEnv):
     ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl - arc`` with ``Phi = reach`` before the grasp
     (``tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 2 open`` while grasped
-    (``open`` = door angle / target angle, clipped to [0, 1]); ``ctrl = min(1, max(0, max_torque_ratio -
+    (``open`` = door angle / target angle, clipped to [0, 1]); ``ctrl = 0.1 min(1, max(0, max_torque_ratio -
     0.9))`` and the per-step cost ``arc = min(1, arc_deviation / 0.05 m)`` while grasped. The terms are in
     ``info["reward_<term>"]`` (shaping, success, ctrl, arc, potential). ``sparse``: 1 on the success step,
     else 0.

@@ -104,7 +104,7 @@ class KnobTurnEnv(InteractionEnv):
     ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl`` with ``Phi = reach`` before the grasp
     (``tolerance(|tip - grasp point|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 4 turn`` while grasped
-    (``turn`` = knob angle / range); ``ctrl = min(1, max(0, max_torque_ratio - 0.9))``. The terms are in
+    (``turn`` = knob angle / range); ``ctrl = 0.1 min(1, max(0, max_torque_ratio - 0.9))``. The terms are in
     ``info["reward_shaping"]``, ``["reward_success"]``, ``["reward_ctrl"]``, ``["reward_potential"]``.
     ``sparse``: 1 on the success step, else 0.
 
