@@ -49,6 +49,25 @@ def model_run_config(model: str | None) -> dict[str, Any]:
     return {}
 
 
+def observation_normalizer(model: str):
+    """The VecNormalize observation transform saved with a model (``vecnormalize.pkl`` beside it), else identity."""
+    import pickle
+
+    import numpy as np
+
+    for folder in (Path(model).parent, Path(model).parent.parent):
+        file = folder / "vecnormalize.pkl"
+        if file.is_file():
+            with open(file, "rb") as fh:
+                stats = pickle.load(fh)  # a VecNormalize without its venv (SB3 drops it when pickling)
+            if not stats.norm_obs:
+                break
+            mean, var = stats.obs_rms.mean, stats.obs_rms.var
+            eps, clip = stats.epsilon, stats.clip_obs
+            return lambda obs: np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)  # as SB3
+    return lambda obs: obs
+
+
 def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed: int, make_scripted=None):
     import gymnasium
 
@@ -98,9 +117,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         model = PPO.load(args.model, device="cpu")
         deterministic = not args.stochastic
+        normalize_obs = observation_normalizer(args.model)
 
         def ppo_policy(obs, info):
-            return model.predict(obs, deterministic=deterministic)[0]
+            return model.predict(normalize_obs(obs), deterministic=deterministic)[0]
 
         candidates.append(("ppo", ppo_policy, None))
     for name in [p.strip() for p in args.policies.split(",") if p.strip()]:

@@ -33,12 +33,13 @@ def raw_loop(env_id: str, steps: int, env_kwargs: dict) -> float:
     return steps / elapsed
 
 
-def ppo_rate(env_id: str, mode: str, steps: int, n_envs: int, stiffness) -> float:
+def ppo_rate(env_id: str, mode: str, steps: int, n_envs: int, stiffness, vec_env: str = "subproc") -> float:
     from train_ppo import main
 
     with tempfile.TemporaryDirectory() as out:
         args = ["--env", env_id, "--action-mode", mode, "--total-timesteps", str(steps), "--n-envs", str(n_envs),
-                "--out", out, "--eval-freq", str(10**9), "--checkpoint-freq", str(10**9), "--verbose", "0"]
+                "--out", out, "--eval-freq", str(10**9), "--checkpoint-freq", str(10**9), "--verbose", "0",
+                "--override", json.dumps({"vec_env": vec_env})]
         if stiffness:
             args += ["--stiffness", *map(str, stiffness)]
         main(args)
@@ -54,9 +55,13 @@ if __name__ == "__main__":
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--ppo-steps", type=int, default=16_384)
     p.add_argument("--n-envs", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--vec-env", nargs="+", default=["subproc"], choices=["subproc", "dummy"],
+                   help="vectorisation(s) to time for each --n-envs (n_envs = 1 is always DummyVecEnv)")
     a = p.parse_args()
     kwargs = {"action_mode": a.action_mode, "stiffness": tuple(a.stiffness)}
     print(f"raw env loop (random actions, 1 process): {raw_loop(a.env, a.steps, kwargs):,.0f} env steps/s")
     for n in a.n_envs:
-        rate = ppo_rate(a.env, a.action_mode, a.ppo_steps, n, a.stiffness)
-        print(f"PPO training, n_envs={n} ({'SubprocVecEnv' if n > 1 else 'DummyVecEnv'}): {rate:,.0f} env steps/s")
+        for kind in a.vec_env if n > 1 else ["dummy"]:
+            rate = ppo_rate(a.env, a.action_mode, a.ppo_steps, n, a.stiffness, kind)
+            name = "SubprocVecEnv" if kind == "subproc" else "DummyVecEnv"
+            print(f"PPO training, n_envs={n} ({name}): {rate:,.0f} env steps/s", flush=True)

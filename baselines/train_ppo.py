@@ -5,7 +5,8 @@ line picks the task, the action mode, the stiffness range sampled per reset, the
 number of parallel envs. Everything goes under ``--out``: ``progress.csv`` (SB3 logger; TensorBoard too if it
 is installed), ``monitor/`` (per-episode Monitor CSVs with ``is_success``), ``eval/evaluations.npz`` (EvalCallback,
 including the ``successes`` array), ``checkpoints/``, ``best_model.zip``, ``final_model.zip`` and
-``run_config.json`` (the resolved configuration).
+``run_config.json`` (the resolved configuration), and ``vecnormalize.pkl`` (observation/return statistics) when the
+config's ``normalize`` is set.
 
     python baselines/train_ppo.py --env ButtonPress-v0 --action-mode goal_delta --stiffness 100 800 \\
         --total-timesteps 1000000 --seed 0 --n-envs 2 --out runs/button_ppo
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,7 +27,9 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
-            "torch_threads")
+            "torch_threads", "normalize", "vec_env")
+VEC_ENVS = ("subproc", "dummy")
+VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 
 
 def config_path(env_id: str, action_mode: str) -> Path:
@@ -105,7 +109,7 @@ def main(argv: list[str] | None = None) -> Path:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     import impedance_gym  # noqa: F401  (registers the ids)
 
@@ -122,19 +126,25 @@ def main(argv: list[str] | None = None) -> Path:
     ckpt_freq = int(args.checkpoint_freq or run.get("checkpoint_freq", 100_000))
     torch.set_num_threads(int(run.get("torch_threads", 1)))
     env_kwargs = env_kwargs_for(args.action_mode, args.stiffness, run.get("env_kwargs"))
+    # "subproc": one worker process per env; "dummy": all envs stepped in this process (no pipes; on a 2-core
+    # machine two such runs side by side out-run one SubprocVecEnv run, see baselines/README.md)
+    vec_kind = run.get("vec_env", "subproc")
+    if vec_kind not in VEC_ENVS:
+        raise SystemExit(f"vec_env must be one of {VEC_ENVS}, got {vec_kind!r}")
 
     out = Path(args.out)
     (out / "monitor").mkdir(parents=True, exist_ok=True)
     (out / "eval").mkdir(parents=True, exist_ok=True)
     resolved = {"env": args.env, "action_mode": args.action_mode, "env_kwargs": env_kwargs, "seed": args.seed,
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
-                "checkpoint_freq": ckpt_freq, "ppo": ppo_kwargs,
+                "checkpoint_freq": ckpt_freq, "normalize": run.get("normalize"), "vec_env": vec_kind,
+                "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
                 "command": ["python", *sys.argv]}
     (out / "run_config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
 
-    vec_cls = SubprocVecEnv if n_envs > 1 else DummyVecEnv
+    vec_cls = SubprocVecEnv if n_envs > 1 and vec_kind == "subproc" else DummyVecEnv
     # make_vec_env wraps each env in Monitor (writing <out>/monitor/<rank>.monitor.csv with is_success)
     # "module:id" so that forkserver/spawn workers import impedance_gym (and register the ids) themselves
     env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
@@ -143,6 +153,15 @@ def main(argv: list[str] | None = None) -> Path:
     eval_env = DummyVecEnv([lambda: Monitor(gymnasium.make(args.env, **env_kwargs),
                                             info_keywords=("is_success",))])
     eval_env.seed(args.seed + 10_000)  # held apart from the training seeds
+    normalize = run.get("normalize") or {}
+    if normalize:
+        # running mean/std of the observations (and the discounted return): the raw observation mixes metres,
+        # radians and newtons over four orders of magnitude. EvalCallback syncs the eval env's statistics.
+        norm = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
+                **(normalize if isinstance(normalize, dict) else {})}
+        env = VecNormalize(env, gamma=ppo_kwargs.get("gamma", 0.99), **norm)
+        eval_env = VecNormalize(eval_env, training=False, norm_obs=norm["norm_obs"], norm_reward=False,
+                                clip_obs=norm["clip_obs"])
 
     formats = ["stdout", "csv"] if args.verbose else ["csv"]
     try:
@@ -160,8 +179,12 @@ def main(argv: list[str] | None = None) -> Path:
         EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
                      log_path=str(out / "eval"), best_model_save_path=str(out), deterministic=True, verbose=0),
         CheckpointCallback(save_freq=max(ckpt_freq // n_envs, 1), save_path=str(out / "checkpoints"),
-                           name_prefix="ppo"),
+                           name_prefix="ppo", save_vecnormalize=True),
     ])
+    def stop(signum, frame):  # SIGTERM (kill, a batch scheduler) saves like the wall-time limit does
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, stop)
     start = time.perf_counter()
     try:
         model.learn(total_timesteps=total, callback=callbacks, progress_bar=False)
@@ -169,6 +192,8 @@ def main(argv: list[str] | None = None) -> Path:
         elapsed = time.perf_counter() - start
         final = out / "final_model.zip"
         model.save(final)
+        if isinstance(env, VecNormalize):
+            env.save(str(out / VECNORMALIZE_FILE))
         (out / "timing.json").write_text(json.dumps(
             {"timesteps": int(model.num_timesteps), "wall_s": elapsed,
              "steps_per_s": model.num_timesteps / max(elapsed, 1e-9)}, indent=2) + "\n")

@@ -29,6 +29,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 sys.path.insert(0, str(BASELINES))
 
 import evaluate_policy  # noqa: E402
+import summarize_runs  # noqa: E402
 import train_ppo  # noqa: E402
 
 
@@ -69,9 +70,9 @@ def test_ppo_smoke_train_save_load_evaluate(tmp_path):
     out = tmp_path / "run"
     final = train_ppo.main([
         "--env", "ButtonPress-v0", "--action-mode", "goal_delta", "--stiffness", "100", "800",
-        "--total-timesteps", "2000", "--seed", "0", "--n-envs", "1", "--out", str(out),
+        "--total-timesteps", "2000", "--seed", "0", "--n-envs", "2", "--out", str(out),
         "--eval-freq", "1000", "--n-eval-episodes", "2", "--checkpoint-freq", "1000", "--verbose", "0",
-        "--override", json.dumps({"n_steps": 256, "batch_size": 64, "n_epochs": 2}),
+        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 2, "vec_env": "dummy"}),
     ])
     assert final.is_file()
     assert (out / "progress.csv").is_file()
@@ -79,6 +80,7 @@ def test_ppo_smoke_train_save_load_evaluate(tmp_path):
     assert list((out / "monitor").glob("*.monitor.csv"))
     run = json.loads((out / "run_config.json").read_text())
     assert run["env_kwargs"]["stiffness"] == [100.0, 800.0]
+    assert run["normalize"] is True and run["vec_env"] == "dummy"
     # EvalCallback saw info["is_success"]: it records the success of every evaluation episode
     evals = np.load(out / "eval" / "evaluations.npz")
     assert "successes" in evals.files
@@ -102,3 +104,67 @@ def test_ppo_smoke_train_save_load_evaluate(tmp_path):
     header = csv_path.read_text().splitlines()[0].split(",")
     assert {"success_rate", "max_peak_force", "max_torque_ratio"} <= set(header)
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in rows)
+
+
+def test_saved_observation_statistics_are_applied_at_evaluation(tmp_path):
+    """evaluate_policy normalises observations exactly as the training VecNormalize did (vecnormalize.pkl)."""
+    out = tmp_path / "run"
+    final = train_ppo.main([
+        "--env", "ButtonPress-v0", "--total-timesteps", "512", "--n-envs", "2", "--out", str(out),
+        "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0",
+        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy"}),
+    ])
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    stats = VecNormalize.load(str(out / train_ppo.VECNORMALIZE_FILE),
+                              DummyVecEnv([lambda: gymnasium.make("ButtonPress-v0")]))
+    assert stats.obs_rms.count > 512  # the statistics were updated during training
+    obs, _ = gymnasium.make("ButtonPress-v0").reset(seed=3)
+    normalise = evaluate_policy.observation_normalizer(str(final))
+    np.testing.assert_array_equal(normalise(obs), stats.normalize_obs(obs))
+    assert not np.allclose(normalise(obs), obs)
+    # without the file the observation passes through unchanged
+    (out / train_ppo.VECNORMALIZE_FILE).unlink()
+    np.testing.assert_array_equal(evaluate_policy.observation_normalizer(str(final))(obs), obs)
+
+
+def test_unknown_vec_env_is_refused(tmp_path):
+    with pytest.raises(SystemExit, match="vec_env must be one of"):
+        train_ppo.main(["--total-timesteps", "64", "--out", str(tmp_path / "r"), "--verbose", "0",
+                        "--override", json.dumps({"vec_env": "threads"})])
+
+
+def _fake_run(folder: Path, mode: str, seed: int, successes: list[float]) -> None:
+    """A run directory as train_ppo.py leaves it, with a known evaluation curve and a 1000 steps/s clock."""
+    (folder / "eval").mkdir(parents=True)
+    steps = np.arange(1, len(successes) + 1) * 10_000
+    np.savez(folder / "eval" / "evaluations.npz", timesteps=steps, results=np.zeros((len(steps), 4)),
+             ep_lengths=np.ones((len(steps), 4)),
+             successes=np.array([[1.0] * round(4 * s) + [0.0] * (4 - round(4 * s)) for s in successes]))
+    logged = np.arange(0, steps[-1] + 1, 2_000)
+    lines = ["time/total_timesteps,time/time_elapsed"] + [f"{t},{t / 1000}" for t in logged]
+    (folder / "progress.csv").write_text("\n".join(lines) + "\n")
+    (folder / "timing.json").write_text(json.dumps({"timesteps": int(steps[-1]), "wall_s": steps[-1] / 1000,
+                                                    "steps_per_s": 1000.0}))
+    (folder / "run_config.json").write_text(json.dumps({
+        "env": "ButtonPress-v0", "action_mode": mode, "seed": seed, "n_envs": 2,
+        "env_kwargs": {"stiffness": [100.0, 800.0]}}))
+
+
+def test_summary_steps_and_wall_clock_to_threshold(tmp_path):
+    _fake_run(tmp_path / "a", "goal_delta", 0, [0.0, 0.5, 0.75, 1.0, 0.75])
+    _fake_run(tmp_path / "b", "goal_delta", 1, [0.0, 0.0, 0.0, 0.25, 1.0])
+    _fake_run(tmp_path / "c", "goal_absolute", 0, [0.0, 0.25, 0.5])
+    a = summarize_runs.load_run(tmp_path / "a", 0.8)
+    assert a["steps_to_threshold"] == 40_000 and a["wall_s_to_threshold"] == pytest.approx(40.0)
+    assert a["final_success"] == 0.75 and a["best_success"] == 1.0
+    c = summarize_runs.load_run(tmp_path / "c", 0.8)
+    assert np.isnan(c["steps_to_threshold"]) and np.isnan(c["wall_s_to_threshold"])
+    text = summarize_runs.main(["--runs", str(tmp_path), "--out", str(tmp_path / "out")])
+    rows = {line.split("|")[2].strip(): line for line in text.splitlines() if line.startswith("| ButtonPress")}
+    # goal_delta: final 0.75 and 1.0 -> 0.88 +- 0.12; 80 % at 40k and 50k steps -> 0.04 - 0.05 M; 2 of 2 runs
+    assert "0.88 ± 0.12" in rows["goal_delta"] and "0.04 ± 0.01 M" in rows["goal_delta"]
+    assert rows["goal_delta"].rstrip().endswith("2/2 |")
+    assert "not reached" in rows["goal_absolute"] and rows["goal_absolute"].rstrip().endswith("0/1 |")
+    assert (tmp_path / "out" / "learning_curves_ButtonPress-v0.png").stat().st_size > 0
+    assert (tmp_path / "out" / "runs.csv").is_file() and (tmp_path / "out" / "summary.csv").is_file()

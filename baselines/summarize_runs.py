@@ -1,0 +1,236 @@
+"""Aggregate train_ppo.py runs over seeds: tables for baselines/README.md and learning curves.
+
+For every run directory under ``--runs`` (one with ``run_config.json``; grouped by env id and action mode):
+
+* success at the end: the last EvalCallback evaluation (deterministic, training stiffness range);
+* env steps and wall-clock seconds to the first evaluation with success >= ``--threshold`` (wall-clock read
+  from the run's ``progress.csv``, which logs ``time/time_elapsed`` against ``time/total_timesteps``);
+* with ``--held-out VALUES`` (per env id, ``ENV=v1,v2,...``): ``evaluate_policy.py`` on the final model at each
+  fixed stiffness, plus the scripted moving-goal policy on the same episode seeds.
+
+Writes ``runs.csv`` (one row per run), ``summary.csv`` (mean +- std over seeds), ``held_out.csv``,
+``summary.md`` (markdown tables) and ``learning_curves_<ENV>.png`` (mean +- std over seeds per action mode)
+into ``--out``.
+
+    python baselines/summarize_runs.py --runs baselines/runs --out baselines/results \\
+        --held-out ButtonPress-v0=50,100,200,400,800,1600 --episodes 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MODES = ("goal_delta", "goal_absolute", "variable_impedance")
+
+
+def load_run(run: Path, threshold: float) -> dict[str, Any]:
+    """Config, evaluation curve and time-to-threshold of one run directory."""
+    import pandas as pd
+
+    cfg = json.loads((run / "run_config.json").read_text())
+    evals = np.load(run / "eval" / "evaluations.npz")
+    steps = evals["timesteps"].astype(float)
+    success = evals["successes"].mean(1) if "successes" in evals.files else np.full(len(steps), np.nan)
+    progress = pd.read_csv(run / "progress.csv")
+    progress = progress.dropna(subset=["time/total_timesteps", "time/time_elapsed"])
+    timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
+    hit = np.flatnonzero(success >= threshold)
+    steps_to = float(steps[hit[0]]) if len(hit) else math.nan
+    wall_to = (float(np.interp(steps_to, progress["time/total_timesteps"], progress["time/time_elapsed"]))
+               if len(hit) and len(progress) else math.nan)
+    return {
+        "run": run.name, "env": cfg["env"], "action_mode": cfg["action_mode"], "seed": cfg["seed"],
+        "stiffness": cfg["env_kwargs"].get("stiffness"), "n_envs": cfg["n_envs"],
+        "timesteps": int(timing.get("timesteps", steps[-1] if len(steps) else 0)),
+        "wall_s": float(timing.get("wall_s", math.nan)), "steps_per_s": float(timing.get("steps_per_s", math.nan)),
+        "final_success": float(success[-1]) if len(success) else math.nan,
+        "best_success": float(np.nanmax(success)) if len(success) else math.nan,
+        "steps_to_threshold": steps_to, "wall_s_to_threshold": wall_to,
+        "curve_steps": steps, "curve_success": success,
+    }
+
+
+def mean_std(values) -> str:
+    v = np.asarray([x for x in values if not (isinstance(x, float) and math.isnan(x))], dtype=float)
+    if not len(v):
+        return "-"
+    return f"{v.mean():.2f} ± {v.std():.2f}"
+
+
+def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, mode in enumerate(MODES):
+        group = [r for r in runs if r["action_mode"] == mode]
+        if not group:
+            continue
+        grid = np.unique(np.concatenate([r["curve_steps"] for r in group]))
+        # a run that stopped early (wall-time limit) holds its last value
+        ys = np.array([np.interp(grid, r["curve_steps"], r["curve_success"]) for r in group])
+        ax.plot(grid, ys.mean(0), color=f"C{i}", label=f"{mode} ({len(group)} seeds)")
+        ax.fill_between(grid, ys.min(0), ys.max(0), color=f"C{i}", alpha=0.2)
+    ax.axhline(threshold, color="0.5", ls=":", lw=1)
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation success rate")
+    ax.set_title(f"PPO on {env_id}: deterministic evaluation (mean over seeds, band = min..max)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path:
+    """Success rate vs fixed held-out stiffness: PPO per action mode (mean, band min..max over seeds) and the
+    scripted moving-goal policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    df = pd.DataFrame([h for h in held if h["env"] == env_id])
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, mode in enumerate(MODES):
+        g = df[(df["action_mode"] == mode) & (df["policy"] == "ppo")]
+        if len(g):
+            stats = g.groupby("stiffness")["success_rate"].agg(["mean", "min", "max"])
+            ax.plot(stats.index, stats["mean"], "o-", color=f"C{i}", label=f"PPO {mode}")
+            ax.fill_between(stats.index, stats["min"], stats["max"], color=f"C{i}", alpha=0.15)
+    scripted = df[df["policy"] == "moving-goal"].groupby("stiffness")["success_rate"].mean()
+    if len(scripted):
+        ax.plot(scripted.index, scripted.values, "k--", marker="s", ms=4, label="scripted moving goal")
+    if train_range:
+        ax.axvspan(train_range[0], train_range[1], color="0.9", zorder=0, label="training range")
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("environment stiffness (fixed per block of episodes)")
+    ax.set_ylabel("success rate")
+    ax.set_title(f"{env_id}: held-out stiffness", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int, seed: int, out: Path) -> list[dict]:
+    """evaluate_policy.py on each run's final model, and the scripted moving goal once per env and mode."""
+    import evaluate_policy
+
+    rows: list[dict] = []
+    done_scripted: set[tuple[str, str]] = set()
+    for r in runs:
+        key = (r["env"], r["action_mode"])
+        policies = "moving-goal" if key not in done_scripted else ""
+        done_scripted.add(key)
+        args = ["--model", str(root / r["run"] / "final_model.zip"), "--stiffness-values", values,
+                "--episodes", str(episodes), "--seed", str(seed), "--policies", policies,
+                "--out", str(out / "held_out" / f"{r['run']}.csv")]
+        for row in evaluate_policy.main(args):
+            rows.append({"env": r["env"], "action_mode": r["action_mode"],
+                         "seed": r["seed"] if row["policy"] == "ppo" else None, **row})
+    return rows
+
+
+def markdown(runs: list[dict[str, Any]], held: list[dict], threshold: float) -> str:
+    lines = [f"| task | action mode | seeds | env steps per run | success at the end | steps to {threshold:.0%} "
+             f"| wall-clock to {threshold:.0%} | runs reaching {threshold:.0%} |",
+             "|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["env"], r["action_mode"]) for r in runs}, key=lambda k: (k[0], MODES.index(k[1])))
+    for env_id, mode in keys:
+        g = [r for r in runs if (r["env"], r["action_mode"]) == (env_id, mode)]
+        reached = [r for r in g if not math.isnan(r["steps_to_threshold"])]
+        steps = mean_std([r["steps_to_threshold"] / 1e6 for r in reached])
+        wall = mean_std([r["wall_s_to_threshold"] / 60 for r in reached])
+        budget = "/".join(f"{r['timesteps'] / 1e6:.2f}" for r in g)
+        lines.append(f"| {env_id} | {mode} | {len(g)} | {budget} M | {mean_std([r['final_success'] for r in g])} "
+                     f"| {steps + ' M' if reached else 'not reached'} | {wall + ' min' if reached else '-'} "
+                     f"| {len(reached)}/{len(g)} |")
+    if held:
+        import pandas as pd
+
+        df = pd.DataFrame(held)
+        lines += ["", "Held-out stiffness (fixed per block of episodes; PPO: mean ± std over seeds of the success "
+                  "rate; peak force and torque ratio: max over seeds and episodes):", ""]
+        for (env_id, mode), g in df.groupby(["env", "action_mode"], sort=False):
+            ks = sorted(g["stiffness"].unique())
+            lines.append(f"**{env_id} / {mode}**")
+            lines.append("")
+            lines.append("| policy | " + " | ".join(f"k = {k:g}" for k in ks) + " | max peak force (N) "
+                         "| max torque ratio |")
+            lines.append("|---|" + "---|" * (len(ks) + 2))
+            for policy, p in g.groupby("policy", sort=False):
+                cells = []
+                for k in ks:
+                    s = p[p["stiffness"] == k]["success_rate"].to_numpy()
+                    cells.append(f"{s.mean():.0%} ± {s.std():.0%}" if len(s) > 1 else f"{s.mean():.0%}")
+                lines.append(f"| {policy} | " + " | ".join(cells)
+                             + f" | {p['max_peak_force'].max():.1f} | {p['max_torque_ratio'].max():.2f} |")
+            lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> str:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--runs", default="baselines/runs", help="folder holding train_ppo.py --out directories")
+    p.add_argument("--glob", default="*", help="which run directories (glob under --runs)")
+    p.add_argument("--out", default="baselines/results", help="output folder")
+    p.add_argument("--threshold", type=float, default=0.8, help="success rate for 'steps to threshold'")
+    p.add_argument("--held-out", action="append", default=[], metavar="ENV=V1,V2,...",
+                   help="held-out stiffness values of an env id (repeatable); omit to skip the held-out evaluation")
+    p.add_argument("--episodes", type=int, default=20, help="held-out episodes per policy and stiffness")
+    p.add_argument("--seed", type=int, default=1000, help="first held-out episode seed")
+    args = p.parse_args(argv)
+    import pandas as pd
+
+    root, out = Path(args.runs), Path(args.out)
+    dirs = sorted(d for d in root.glob(args.glob) if (d / "run_config.json").is_file()
+                  and (d / "eval" / "evaluations.npz").is_file())
+    if not dirs:
+        raise SystemExit(f"no finished runs under {root}/{args.glob}")
+    runs = [load_run(d, args.threshold) for d in dirs]
+    out.mkdir(parents=True, exist_ok=True)
+    table = pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("curve_")} for r in runs])
+    table.to_csv(out / "runs.csv", index=False)
+    summary = table.groupby(["env", "action_mode"]).agg(
+        seeds=("seed", "count"), timesteps=("timesteps", "mean"), final_success_mean=("final_success", "mean"),
+        final_success_std=("final_success", lambda s: s.std(ddof=0)),
+        steps_to_threshold_mean=("steps_to_threshold", "mean"), wall_s_to_threshold_mean=("wall_s_to_threshold",
+                                                                                            "mean"),
+        reached=("steps_to_threshold", lambda s: int(s.notna().sum())))
+    summary.to_csv(out / "summary.csv")
+    held: list[dict] = []
+    for spec in args.held_out:
+        env_id, _, values = spec.partition("=")
+        held += held_out([r for r in runs if r["env"] == env_id], root, values, args.episodes, args.seed, out)
+    if held:
+        pd.DataFrame(held).to_csv(out / "held_out.csv", index=False)
+    for env_id in sorted({r["env"] for r in runs}):
+        group = [r for r in runs if r["env"] == env_id]
+        plot_curves(group, env_id, args.threshold, out / f"learning_curves_{env_id}.png")
+        if any(h["env"] == env_id for h in held):
+            plot_held_out(held, env_id, group[0]["stiffness"], out / f"held_out_{env_id}.png")
+    text = markdown(runs, held, args.threshold)
+    (out / "summary.md").write_text(text)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # evaluate_policy sits beside this script
+    main()
