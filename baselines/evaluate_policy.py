@@ -3,7 +3,8 @@
 Every policy runs ``--episodes`` episodes at each fixed stiffness in ``--stiffness-values`` (values outside
 the training range included), episode i from seed ``--seed + i`` (the same seeds for every policy), with
 the model's action mode (read from ``run_config.json`` next to the model, or ``--action-mode``). Prints a
-table (success rate, mean/max peak force, max torque ratio) and writes it as CSV (``--out``).
+table (success rate, mean/max peak force, max torque ratio) and writes it as CSV (``--out``; also the mean
+task progress — max button travel / full travel, max knob or door angle / target — and the grasp rate).
 
     python baselines/evaluate_policy.py --model runs/button_ppo/best_model.zip --env ButtonPress-v0 \\
         --stiffness-values 50,100,200,400,800,1600 --episodes 20 --out baselines/results/eval.csv
@@ -20,7 +21,12 @@ from typing import Any
 
 SCRIPTED = ("moving-goal", "stationary-goal")
 COLUMNS = ("policy", "stiffness", "episodes", "success_rate", "mean_peak_force", "max_peak_force",
-           "max_torque_ratio", "mean_time_to_success", "unstable_episodes", "mean_return")
+           "max_torque_ratio", "mean_time_to_success", "unstable_episodes", "mean_return", "mean_progress",
+           "grasp_rate")
+# how far an episode got, for tasks a policy does not finish: the trace entry whose episode max, divided by the
+# env attribute, is the fraction of the task done (button travel / full travel, knob or door angle / target)
+PROGRESS = {"ButtonPress-v0": ("button_max_travel", "travel"), "KnobTurn-v0": ("knob_max_angle", "max_angle"),
+            "DoorOpen-v0": ("door_max_angle", "target_angle")}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -70,22 +76,37 @@ def observation_normalizer(model: str):
 
 def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed: int, make_scripted=None):
     import gymnasium
+    import numpy as np
 
     import impedance_gym  # noqa: F401
     from impedance_gym.evaluation.episodes import run_episode, summarize
 
     env = gymnasium.make(env_id, **env_kwargs)
+    progress, grasped = [], []
+    key, target = PROGRESS.get(env_id.split(":")[-1], (None, None))
     try:
         policy = make_scripted(env) if make_scripted is not None else policy_fn
-        results = [run_episode(env, policy, seed + i) for i in range(episodes)]
+        results = []
+        for i in range(episodes):
+            result = run_episode(env, policy, seed + i, record=True)
+            trace = result.trace
+            if key in trace:
+                progress.append(min(1.0, float(np.nanmax(trace[key])) / float(getattr(env.unwrapped, target))))
+            if "grasped" in trace and getattr(env.unwrapped, "grasp_body", None):  # tasks with a grasp
+                grasped.append(bool(np.nanmax(trace["grasped"])))
+            result.trace = None
+            results.append(result)
     finally:
         env.close()
-    return summarize(results)
+    summary = summarize(results)
+    summary["mean_progress"] = float(np.mean(progress)) if progress else None
+    summary["grasp_rate"] = float(np.mean(grasped)) if grasped else None
+    return summary
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     head = f"{'policy':<16}{'stiffness':>10}{'n':>5}{'success':>9}{'peak F mean':>13}{'peak F max':>12}" \
-           f"{'max tau ratio':>15}{'t_success':>11}"
+           f"{'max tau ratio':>15}{'t_success':>11}{'progress':>10}{'grasped':>9}"
     lines = [head, "-" * len(head)]
 
     def num(v, fmt):
@@ -94,7 +115,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         lines.append(f"{r['policy']:<16}{r['stiffness']:>10g}{r['episodes']:>5}{r['success_rate']:>9.0%}"
                      f"{num(r['mean_peak_force'], '13.2f')}{num(r['max_peak_force'], '12.2f')}"
-                     f"{num(r['max_torque_ratio'], '15.3f')}{num(r['mean_time_to_success'], '11.2f')}")
+                     f"{num(r['max_torque_ratio'], '15.3f')}{num(r['mean_time_to_success'], '11.2f')}"
+                     f"{num(r['mean_progress'], '10.2f')}{num(r['grasp_rate'], '9.2f')}")
     return "\n".join(lines)
 
 

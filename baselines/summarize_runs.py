@@ -126,6 +126,21 @@ def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path
     return out
 
 
+def read_cached(csv_file: Path, model: Path, values: str, episodes: int) -> list[dict] | None:
+    """The rows of an earlier held-out evaluation of ``model`` with the same stiffness values and episode count
+    (written after the model), else None: lets the summary be rebuilt while other runs still train."""
+    import pandas as pd
+
+    if not csv_file.is_file() or csv_file.stat().st_mtime < model.stat().st_mtime:
+        return None
+    df = pd.read_csv(csv_file)
+    wanted = sorted(float(v) for v in values.split(",") if v.strip())
+    ppo = df[df["policy"] == "ppo"]
+    if sorted(ppo["stiffness"].tolist()) != wanted or set(df["episodes"]) != {episodes}:
+        return None
+    return df.replace({np.nan: None}).to_dict("records")
+
+
 def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int, seed: int, out: Path) -> list[dict]:
     """evaluate_policy.py on each run's final model, and the scripted moving goal once per env and mode."""
     import evaluate_policy
@@ -136,10 +151,11 @@ def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int,
         key = (r["env"], r["action_mode"])
         policies = "moving-goal" if key not in done_scripted else ""
         done_scripted.add(key)
-        args = ["--model", str(root / r["run"] / "final_model.zip"), "--stiffness-values", values,
-                "--episodes", str(episodes), "--seed", str(seed), "--policies", policies,
-                "--out", str(out / "held_out" / f"{r['run']}.csv")]
-        for row in evaluate_policy.main(args):
+        model, csv_file = root / r["run"] / "final_model.zip", out / "held_out" / f"{r['run']}.csv"
+        args = ["--model", str(model), "--stiffness-values", values,
+                "--episodes", str(episodes), "--seed", str(seed), "--policies", policies, "--out", str(csv_file)]
+        cached = read_cached(csv_file, model, values, episodes)
+        for row in cached if cached is not None else evaluate_policy.main(args):
             rows.append({"env": r["env"], "action_mode": r["action_mode"],
                          "seed": r["seed"] if row["policy"] == "ppo" else None, **row})
     return rows
@@ -170,15 +186,17 @@ def markdown(runs: list[dict[str, Any]], held: list[dict], threshold: float) -> 
             lines.append(f"**{env_id} / {mode}**")
             lines.append("")
             lines.append("| policy | " + " | ".join(f"k = {k:g}" for k in ks) + " | max peak force (N) "
-                         "| max torque ratio |")
-            lines.append("|---|" + "---|" * (len(ks) + 2))
+                         "| max torque ratio | mean progress | grasp rate |")
+            lines.append("|---|" + "---|" * (len(ks) + 4))
             for policy, p in g.groupby("policy", sort=False):
                 cells = []
                 for k in ks:
                     s = p[p["stiffness"] == k]["success_rate"].to_numpy()
                     cells.append(f"{s.mean():.0%} ± {s.std():.0%}" if len(s) > 1 else f"{s.mean():.0%}")
+                grasp = p["grasp_rate"].dropna() if "grasp_rate" in p else p["stiffness"].iloc[:0]
                 lines.append(f"| {policy} | " + " | ".join(cells)
-                             + f" | {p['max_peak_force'].max():.1f} | {p['max_torque_ratio'].max():.2f} |")
+                             + f" | {p['max_peak_force'].max():.1f} | {p['max_torque_ratio'].max():.2f} "
+                             f"| {p['mean_progress'].mean():.2f} | {f'{grasp.mean():.2f}' if len(grasp) else '-'} |")
             lines.append("")
     return "\n".join(lines) + "\n"
 

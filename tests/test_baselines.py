@@ -102,8 +102,12 @@ def test_ppo_smoke_train_save_load_evaluate(tmp_path):
     assert [(r["policy"], r["stiffness"]) for r in rows] == [
         ("ppo", 50.0), ("ppo", 1600.0), ("moving-goal", 50.0), ("moving-goal", 1600.0)]
     header = csv_path.read_text().splitlines()[0].split(",")
-    assert {"success_rate", "max_peak_force", "max_torque_ratio"} <= set(header)
+    assert {"success_rate", "max_peak_force", "max_torque_ratio", "mean_progress", "grasp_rate"} <= set(header)
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in rows)
+    for r in rows:  # progress = max travel / full travel: a success pressed >= 95 %; the button has no grasp
+        assert r["grasp_rate"] is None and 0.0 <= r["mean_progress"] <= 1.0
+        if r["success_rate"] == 1.0:
+            assert r["mean_progress"] >= 0.95
 
 
 def test_saved_observation_statistics_are_applied_at_evaluation(tmp_path):
