@@ -34,6 +34,8 @@ SUCCESS_BONUS = 10.0  # dense reward on the success step
 # weight of the per-step torque penalty: at most 0.1 per step, so that saturating now and then (contact impacts)
 # costs less than the task's shaping pays, while saturating for a whole episode (pushing into the desk) costs more
 CTRL_WEIGHT = 0.1
+# an episode whose contact force exceeds max_force ends (terminated, not a success) with this dense reward
+FORCE_LIMIT_PENALTY = 10.0
 GRASP_POSITION_TOLERANCE = 0.01  # m
 GRASP_ANGLE_TOLERANCE = 0.25  # rad
 STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
@@ -119,6 +121,8 @@ COMMON_ARGUMENT_ROWS = (
     '| ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |',
     '| ``controller_backend`` | None | "numba" (default if installed) or "numpy" |',
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
+    "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
+    "the episode, not a success, ``info['force_limit_exceeded']``, dense reward -10; None: no limit |",
     '| ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |',
 )
 
@@ -155,6 +159,7 @@ class InteractionEnv(gym.Env):
         orientation_error: str = "quaternion",
         controller_backend: str | None = None,
         frame_skip: int = 20,
+        max_force: float | None = 50.0,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
@@ -164,6 +169,7 @@ class InteractionEnv(gym.Env):
         self.reward_type = check_choice("reward_type", reward_type, REWARD_TYPES)
         self.ft_noise_std = check_nonnegative("ft_noise_std", ft_noise_std)
         self.joint_noise_std = check_nonnegative("joint_noise_std", joint_noise_std)
+        self.max_force = math.inf if max_force is None else check_nonnegative("max_force", max_force, positive=True)
         check_choice("orientation_error", orientation_error, ORIENTATION_MODES)
         if controller_backend is not None:
             check_choice("controller_backend", controller_backend, BACKENDS)
@@ -380,12 +386,18 @@ class InteractionEnv(gym.Env):
         obs = self._observation()
         self._last_obs = obs
         penalties, task_info = self.task_evaluate()
+        # a contact force beyond max_force (the button or the door would break) ends the episode as a failure
+        exceeded = self.peak_force > self.max_force
+        if exceeded:
+            task_info["is_success"] = False
         reward, terms = self._dense_reward(bool(task_info["is_success"]), penalties)
+        terms["force_limit"] = float(exceeded)
+        reward -= FORCE_LIMIT_PENALTY * terms["force_limit"]
         if self.reward_type == "sparse":
             reward = float(task_info["is_success"])
         info = self._info(task_info, step_ratio=step_ratio, saturated=saturated)
         info.update({f"reward_{k}": v for k, v in terms.items()})
-        return obs, float(reward), bool(task_info["is_success"]), False, info
+        return obs, float(reward), bool(task_info["is_success"]) or exceeded, False, info
 
     # -- goal update ------------------------------------------------------------------------------
     def _apply_action(self, action: np.ndarray) -> None:
@@ -503,6 +515,7 @@ class InteractionEnv(gym.Env):
             "unstable": bool(self.unstable),
             "time": float(self.data.time),
             "grasped": bool(self.grasped),
+            "force_limit_exceeded": bool(self.peak_force > self.max_force),
         }
         info.update(task_info)
         return info

@@ -102,7 +102,7 @@ def test_moving_goal_guides_follow_the_measured_grasp_on_the_arc():
 
 # -- the thesis's door experiment --------------------------------------------------------------------------------
 def test_stationary_goal_fails_and_exceeds_the_torque_limits():
-    info, phases = run("stationary-goal", stiffness=10.0)
+    info, phases = run("stationary-goal", stiffness=10.0, max_force=None)  # the thesis's run: no force limit
     assert phases == {1, 2, 3}
     assert info["grasped"] and not info["is_success"] and not info["unstable"]
     assert info["door_max_angle"] < TARGET
@@ -126,9 +126,27 @@ def test_moving_goal_succeeds_with_a_randomised_door_pose(seed):
 
 
 def test_the_stationary_goal_strays_further_from_the_arc_than_the_moving_goal():
-    stationary, _ = run("stationary-goal")
+    stationary, _ = run("stationary-goal", max_force=None)
     moving, _ = run("moving-goal")
     assert stationary["arc_deviation_max"] > 3 * moving["arc_deviation_max"]
+
+
+def test_the_default_force_limit_ends_the_stationary_goal_episode():
+    """The stationary goal pulls the knob off the arc with > 50 N: terminated as a failure, not truncated."""
+    env = make(stiffness=10.0)
+    obs, info = env.reset(seed=0)
+    policy = make_policy("stationary-goal", env)
+    rewards = []
+    for _ in range(500):
+        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert info["force_limit_exceeded"] and not info["is_success"] and info["peak_force"] > 50.0
+    assert info["reward_force_limit"] == 1.0 and rewards[-1] < -5.0
+    moving, _ = run("moving-goal", stiffness=10.0)
+    assert moving["is_success"] and not moving["force_limit_exceeded"] and moving["peak_force"] < 50.0
 
 
 def test_moving_goal_with_sensor_noise():

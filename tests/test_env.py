@@ -70,6 +70,8 @@ def test_exposes_model_data_and_frame_skip():
         ({"orientation_error": "rpy"}, "orientation_error"),
         ({"camera": "nope"}, "camera must be one of"),
         ({"width": 4000}, "width"),
+        ({"max_force": 0.0}, "max_force"),
+        ({"max_force": float("nan")}, "max_force"),
     ],
 )
 def test_invalid_kwargs_raise_value_error_naming_the_kwarg(kwargs, match):
@@ -246,3 +248,30 @@ def test_dense_reward_prefers_press_and_release_to_holding_and_telescopes():
     hold_return, hold_info, _, _ = _episode_return(hold=True)
     assert hold_info["pressed"] and not hold_info["is_success"]
     assert hold_return < success_return - 5.0
+
+
+def test_slamming_the_button_exceeds_the_force_limit_and_ends_the_episode():
+    """goal_absolute straight to 5 cm below the cap: the hand hits it at speed, > 50 N, a failure, not a press."""
+    env = make(action_mode="goal_absolute", stiffness=400.0, button_pos_range=(0.0, 0.0, 0.0))
+    obs, info = env.reset(seed=0)
+    u = env.unwrapped
+    low, high = u.task_box()
+    target = u.button_top + 0.05 * u.button_axis
+    action = np.zeros(6)
+    action[:3] = 2.0 * (target - low) / (high - low) - 1.0
+    for _ in range(100):
+        obs, reward, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated and info["force_limit_exceeded"] and not info["is_success"]
+    assert info["peak_force"] > 50.0 and reward <= -10.0 + 1e-9 + info["reward_shaping"]
+    # without the limit the same slam counts: the cap bounces off the hand and the "release" is a success,
+    # which is what PPO learned before the limit existed (peak forces of 0.5-2.7 kN)
+    env = make(action_mode="goal_absolute", stiffness=400.0, button_pos_range=(0.0, 0.0, 0.0), max_force=None)
+    env.reset(seed=0)
+    for _ in range(100):
+        *_, terminated, truncated, info = env.step(action)
+        assert not info["force_limit_exceeded"]
+        if terminated or truncated:
+            break
+    assert info["peak_force"] > 50.0
