@@ -35,8 +35,10 @@ def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, pr
            policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False):
     from impedance_gym.evaluation.sweep import ParamSpec, run_sweep
 
+    # the thesis's experiments have no contact force limit: the report measures how far each strategy gets
+    kwargs = {"max_force": None, **(env_kwargs or {})}
     result = run_sweep(env_id, [ParamSpec(name, list(values), log)], out, policies=policies, episodes=episodes,
-                       seed=0, workers=workers, env_kwargs=env_kwargs or {}, progress=progress)
+                       seed=0, workers=workers, env_kwargs=kwargs, progress=progress)
     return result.results, result.summary
 
 
