@@ -34,8 +34,6 @@ SUCCESS_BONUS = 10.0  # dense reward on the success step
 # weight of the per-step torque penalty: at most 0.1 per step, so that saturating now and then (contact impacts)
 # costs less than the task's shaping pays, while saturating for a whole episode (pushing into the desk) costs more
 CTRL_WEIGHT = 0.1
-# an episode whose contact force exceeds max_force ends (terminated, not a success) with this dense reward
-FORCE_LIMIT_PENALTY = 10.0
 GRASP_POSITION_TOLERANCE = 0.01  # m
 GRASP_ANGLE_TOLERANCE = 0.25  # rad
 STIFFNESS_SCALE_RANGE = (0.25, 4.0)  # variable_impedance: K_P scale per axis, log-uniform in the action
@@ -122,7 +120,7 @@ COMMON_ARGUMENT_ROWS = (
     '| ``controller_backend`` | None | "numba" (default if installed) or "numpy" |',
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
     "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
-    "the episode, not a success, ``info['force_limit_exceeded']``, dense reward -10; None: no limit |",
+    "the episode, not a success (no bonus), ``info['force_limit_exceeded']``; None: no limit |",
     '| ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |',
 )
 
@@ -390,9 +388,9 @@ class InteractionEnv(gym.Env):
         exceeded = self.peak_force > self.max_force
         if exceeded:
             task_info["is_success"] = False
+        # no extra penalty: ending the episode forfeits the success bonus and the rest of the shaping, so a
+        # slam earns less than a gentle success, while an extra cliff at the limit stalled PPO at a hover
         reward, terms = self._dense_reward(bool(task_info["is_success"]), penalties)
-        terms["force_limit"] = float(exceeded)
-        reward -= FORCE_LIMIT_PENALTY * terms["force_limit"]
         if self.reward_type == "sparse":
             reward = float(task_info["is_success"])
         info = self._info(task_info, step_ratio=step_ratio, saturated=saturated)

@@ -144,7 +144,7 @@ def test_the_default_force_limit_ends_the_stationary_goal_episode():
             break
     assert terminated and not truncated
     assert info["force_limit_exceeded"] and not info["is_success"] and info["peak_force"] > 50.0
-    assert info["reward_force_limit"] == 1.0 and rewards[-1] < -5.0
+    assert rewards[-1] == pytest.approx(info["reward_shaping"] - info["reward_ctrl"] - info["reward_arc"], abs=1e-12)
     moving, _ = run("moving-goal", stiffness=10.0)
     assert moving["is_success"] and not moving["force_limit_exceeded"] and moving["peak_force"] < 50.0
 

@@ -264,7 +264,8 @@ def test_slamming_the_button_exceeds_the_force_limit_and_ends_the_episode():
         if terminated or truncated:
             break
     assert terminated and info["force_limit_exceeded"] and not info["is_success"]
-    assert info["peak_force"] > 50.0 and reward <= -10.0 + 1e-9 + info["reward_shaping"]
+    assert info["peak_force"] > 50.0
+    assert reward == pytest.approx(info["reward_shaping"] - info["reward_ctrl"], abs=1e-12)  # no success bonus
     # without the limit the same slam counts: the cap bounces off the hand and the "release" is a success,
     # which is what PPO learned before the limit existed (peak forces of 0.5-2.7 kN)
     env = make(action_mode="goal_absolute", stiffness=400.0, button_pos_range=(0.0, 0.0, 0.0), max_force=None)

@@ -119,7 +119,7 @@ class KnobTurnEnv(InteractionEnv):
 
     ## Episode End
     Terminated on success, or as a failure once the contact force exceeds ``max_force`` (50 N by default;
-    ``info["force_limit_exceeded"]``, dense reward -10); truncated after 400 steps (8 s at 50 Hz, the
+    ``info["force_limit_exceeded"]``, no success bonus); truncated after 400 steps (8 s at 50 Hz, the
     registered ``max_episode_steps``),
     or at once if the physics becomes unstable (NaN/Inf or a MuJoCo bad-qacc warning), then with
     ``info["unstable"] = True`` and the last finite observation.
