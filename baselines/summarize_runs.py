@@ -80,10 +80,17 @@ def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: 
         ax.plot(grid, ys.mean(0), color=f"C{i}", label=f"{mode} ({len(group)} seeds)")
         ax.fill_between(grid, ys.min(0), ys.max(0), color=f"C{i}", alpha=0.2)
     ax.axhline(threshold, color="0.5", ls=":", lw=1)
+    return finish_success_plot(fig, ax, "environment steps", "evaluation success rate",
+                               f"PPO on {env_id}: deterministic evaluation (mean over seeds, band = min..max)", out)
+
+
+def finish_success_plot(fig, ax, xlabel: str, ylabel: str, title: str, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
     ax.set_ylim(-0.03, 1.03)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation success rate")
-    ax.set_title(f"PPO on {env_id}: deterministic evaluation (mean over seeds, band = min..max)", fontsize=9)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -115,15 +122,8 @@ def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path
     if train_range:
         ax.axvspan(train_range[0], train_range[1], color="0.9", zorder=0, label="training range")
     ax.set_xscale("log")
-    ax.set_ylim(-0.03, 1.03)
-    ax.set_xlabel("environment stiffness (fixed per block of episodes)")
-    ax.set_ylabel("success rate")
-    ax.set_title(f"{env_id}: held-out stiffness", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return finish_success_plot(fig, ax, "environment stiffness (fixed per block of episodes)", "success rate",
+                               f"{env_id}: held-out stiffness", out)
 
 
 def read_cached(csv_file: Path, model: Path, values: str, episodes: int) -> list[dict] | None:
@@ -207,16 +207,18 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--glob", default="*", help="which run directories (glob under --runs)")
     p.add_argument("--out", default="baselines/results", help="output folder")
     p.add_argument("--threshold", type=float, default=0.8, help="success rate for 'steps to threshold'")
-    p.add_argument("--held-out", action="append", default=[], metavar="ENV=V1,V2,...",
-                   help="held-out stiffness values of an env id (repeatable); omit to skip the held-out evaluation")
+    p.add_argument("--held-out", action="append", default=[], metavar="ENV=V1,V2,...[@EPISODES]",
+                   help="held-out stiffness values of an env id, optionally its own episode count (repeatable); "
+                        "omit to skip the held-out evaluation")
     p.add_argument("--episodes", type=int, default=20, help="held-out episodes per policy and stiffness")
     p.add_argument("--seed", type=int, default=1000, help="first held-out episode seed")
     args = p.parse_args(argv)
     import pandas as pd
 
     root, out = Path(args.runs), Path(args.out)
+    # finished runs only (train_ppo.py writes final_model.zip and timing.json last)
     dirs = sorted(d for d in root.glob(args.glob) if (d / "run_config.json").is_file()
-                  and (d / "eval" / "evaluations.npz").is_file())
+                  and (d / "eval" / "evaluations.npz").is_file() and (d / "timing.json").is_file())
     if not dirs:
         raise SystemExit(f"no finished runs under {root}/{args.glob}")
     runs = [load_run(d, args.threshold) for d in dirs]
@@ -233,7 +235,9 @@ def main(argv: list[str] | None = None) -> str:
     held: list[dict] = []
     for spec in args.held_out:
         env_id, _, values = spec.partition("=")
-        held += held_out([r for r in runs if r["env"] == env_id], root, values, args.episodes, args.seed, out)
+        values, _, episodes = values.partition("@")
+        held += held_out([r for r in runs if r["env"] == env_id], root, values, int(episodes or args.episodes),
+                         args.seed, out)
     if held:
         pd.DataFrame(held).to_csv(out / "held_out.csv", index=False)
     for env_id in sorted({r["env"] for r in runs}):
