@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 MODES = ("goal_delta", "goal_absolute", "variable_impedance")
+STYLES = ({"ls": "-", "marker": "o"}, {"ls": "--", "marker": "s"}, {"ls": ":", "marker": "^"})  # curves can overlap
 
 
 def load_run(run: Path, threshold: float) -> dict[str, Any]:
@@ -77,7 +78,7 @@ def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: 
         grid = np.unique(np.concatenate([r["curve_steps"] for r in group]))
         # a run that stopped early (wall-time limit) holds its last value
         ys = np.array([np.interp(grid, r["curve_steps"], r["curve_success"]) for r in group])
-        ax.plot(grid, ys.mean(0), color=f"C{i}", label=f"{mode} ({len(group)} seeds)")
+        ax.plot(grid, ys.mean(0), color=f"C{i}", ms=3, label=f"{mode} ({len(group)} seeds)", **STYLES[i])
         ax.fill_between(grid, ys.min(0), ys.max(0), color=f"C{i}", alpha=0.2)
     ax.axhline(threshold, color="0.5", ls=":", lw=1)
     return finish_success_plot(fig, ax, "environment steps", "evaluation success rate",
@@ -114,7 +115,7 @@ def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path
         g = df[(df["action_mode"] == mode) & (df["policy"] == "ppo")]
         if len(g):
             stats = g.groupby("stiffness")["success_rate"].agg(["mean", "min", "max"])
-            ax.plot(stats.index, stats["mean"], "o-", color=f"C{i}", label=f"PPO {mode}")
+            ax.plot(stats.index, stats["mean"], color=f"C{i}", label=f"PPO {mode}", **STYLES[i])
             ax.fill_between(stats.index, stats["min"], stats["max"], color=f"C{i}", alpha=0.15)
     scripted = df[df["policy"] == "moving-goal"].groupby("stiffness")["success_rate"].mean()
     if len(scripted):
