@@ -59,18 +59,12 @@ def observation_normalizer(model: str):
     """The VecNormalize observation transform saved with a model (``vecnormalize.pkl`` beside it), else identity."""
     import pickle
 
-    import numpy as np
-
     for folder in (Path(model).parent, Path(model).parent.parent):
         file = folder / "vecnormalize.pkl"
         if file.is_file():
             with open(file, "rb") as fh:
                 stats = pickle.load(fh)  # a VecNormalize without its venv (SB3 drops it when pickling)
-            if not stats.norm_obs:
-                break
-            mean, var = stats.obs_rms.mean, stats.obs_rms.var
-            eps, clip = stats.epsilon, stats.clip_obs
-            return lambda obs: np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)  # as SB3
+            return stats.normalize_obs  # SB3's own transform (identity when norm_obs is off)
     return lambda obs: obs
 
 
