@@ -85,8 +85,8 @@ def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed
             result = run_episode(env, policy, seed + i, record=True)
             trace = result.trace
             if key in trace:
-                progress.append(min(1.0, float(np.nanmax(trace[key])) / float(getattr(env.unwrapped, target))))
-            if "grasped" in trace and getattr(env.unwrapped, "grasp_body", None):  # tasks with a grasp
+                progress.append(min(1.0, float(np.nanmax(trace[key])) / float(getattr(env.unwrapped.task, target))))
+            if "grasped" in trace and env.unwrapped.task.grasp is not None:  # tasks with a grasp
                 grasped.append(bool(np.nanmax(trace["grasped"])))
             result.trace = None
             results.append(result)

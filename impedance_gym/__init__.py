@@ -24,8 +24,9 @@ __version__ = "0.1.0"
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from impedance_gym.registration import ENV_IDS, register_envs
+from impedance_gym.registration import env_ids, register_envs
 
 register_envs()
+ENV_IDS: tuple[str, ...] = env_ids()  # the built-in ids (tasks imported later: registration.env_ids())
 
-__all__ = ["ENV_IDS", "__version__", "register_envs"]
+__all__ = ["ENV_IDS", "__version__", "env_ids", "register_envs"]

@@ -12,43 +12,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-DEMO_POLICIES = ("stationary-goal", "moving-goal")
-# task -> the thesis experiment the demo reproduces (chapter 5), one recorded episode per stiffness x policy
-DEMO_TASKS: dict[str, dict[str, Any]] = {
-    "button": {"env_id": "ButtonPress-v0", "stiffnesses": (200.0, 400.0), "unit": "N/m", "section": "5.2.1",
-               "kwargs": {"button_pos_range": (0.0, 0.0, 0.0)}, "figure": "button_press_demo.png",
-               "phases": {2: "press starts", 3: "retract starts"}},
-    "knob": {"env_id": "KnobTurn-v0", "stiffnesses": (10.0,), "unit": "N m/rad", "section": "5.2.2",
-             "kwargs": {"knob_pos_range": (0.0, 0.0, 0.0)}, "figure": "knob_turn_demo.png",
-             "phases": {2: "turn starts (grasped)", 3: "pull back starts"}},
-    "door": {"env_id": "DoorOpen-v0", "stiffnesses": (10.0,), "unit": "N m/rad", "section": "5.2.3",
-             "kwargs": {"door_pos_range": (0.0, 0.0, 0.0)}, "figure": "door_open_demo.png",
-             "phases": {2: "grasp approach", 3: "opening starts (grasped)"}},
-}  # fmt: skip
-DEMO_FIGURE = DEMO_TASKS["button"]["figure"]
-
-
-def _progress(env, trace: dict[str, Any]) -> tuple[str, float, float, str]:
-    """(what, reached, needed, unit) of the task's progress measure; adds row-1 series to ``trace``."""
-    import numpy as np
-
-    u = env.unwrapped
-    if hasattr(u, "button_top"):
-        # + = away from the button, 0 = the cap top at rest, -travel = the end of travel
-        trace["axis_hand"] = -(trace["hand_pos"] - u.button_top) @ u.button_axis
-        trace["axis_goal"] = -(trace["goal_pos"] - u.button_top) @ u.button_axis
-        trace["axis_limit"] = np.float64(u.travel)
-        return "max travel", 1e3 * float(trace["button_max_travel"][-1]), 1e3 * u.travel, "mm"
-    if "knob_angle" in trace:
-        trace["task_angle"] = trace["knob_angle"]
-        needed = 0.95 * u.max_angle
-        trace["task_angle_target"] = np.float64(needed)
-        return "max knob angle", float(np.degrees(np.max(trace["knob_angle"]))), float(np.degrees(needed)), "deg"
-    trace["task_angle"] = trace["door_angle"]
-    trace["task_angle_target"] = np.float64(u.target_angle)
-    return ("max door angle", float(np.degrees(np.max(trace["door_angle"]))), float(np.degrees(u.target_angle)),
-            "deg")
-
 
 def _fmt(value: Any, spec: str = ".2f", none: str = "-") -> str:
     return none if value is None else format(value, spec)
@@ -116,68 +79,40 @@ def _cmd_evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     return 0
 
 
-def _run_demo(
-    out_dir: Path, seed: int, task: str = "button"
-) -> tuple[list[dict[str, Any]], dict[str, dict], Path]:
-    """The recorded episodes of one task's demo and its figure; returns table rows, traces and the PNG path."""
-    from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
-    from impedance_gym.evaluation.plots import thesis_figure
+def _import_task_module(name: str, parser: argparse.ArgumentParser) -> str:
+    """``module:NAME`` imports ``module`` (which registers its tasks and experiments) and returns NAME."""
+    import importlib
 
-    spec = DEMO_TASKS[task]
-    rows, traces = [], {}
-    for stiffness in spec["stiffnesses"]:
-        for policy_name in DEMO_POLICIES:
-            env, policy = make_env_and_policy(spec["env_id"], policy_name, {"stiffness": stiffness, **spec["kwargs"]})
-            try:
-                result = run_episode(env, policy, seed, record=True)
-                trace = dict(result.trace)
-                what, reached, needed, unit = _progress(env, trace)
-                kp = float(env.unwrapped.base_gains.kp[0])
-            finally:
-                env.close()
-            traces[f"{policy_name.split('-')[0]} goal, {stiffness:g} {spec['unit']}"] = trace
-            rows.append({
-                "policy": policy_name, "stiffness": stiffness, "success": result.is_success,
-                "progress": what, "reached": reached, "needed": needed, "progress_unit": unit,
-                "peak_force": result.peak_force, "max_torque_ratio": result.max_torque_ratio,
-                "time_to_success": result.time_to_success,
-            })  # fmt: skip
-    title = (f"{spec['env_id']}: stationary vs moving goal pose (fixed $K_P$ = {kp:.0f} on every axis, "
-             f"seed {seed}; thesis §{spec['section']})")  # fmt: skip
-    png = thesis_figure(traces, out_dir / spec["figure"], title, phase_labels=spec["phases"])
-    return rows, traces, png
-
-
-def _verdict(rows: list[dict[str, Any]], section: str = "5.2.1") -> str:
-    stationary = [r for r in rows if r["policy"] == "stationary-goal"]
-    moving = [r for r in rows if r["policy"] == "moving-goal"]
-    s_fail = not any(r["success"] for r in stationary)
-    m_ok = all(r["success"] for r in moving)
-    reached = ", ".join(f"{r['reached']:.1f}" for r in stationary)
-    if s_fail and m_ok:
-        first = stationary[0]
-        return (f"Verdict: matches the thesis (§{section}) -- the stationary goal stalls short of its target "
-                f"({first['progress']} {reached} of {first['needed']:.1f} {first['progress_unit']}) and fails; "
-                "the moving goal succeeds at every stiffness.")  # fmt: skip
-    wrong = [f"{r['policy']} @ {r['stiffness']:g} {'succeeded' if r['success'] else 'failed'}"
-             for r in rows if r["success"] != (r["policy"] == "moving-goal")]  # fmt: skip
-    return "Verdict: DIFFERS from the thesis (stationary should fail, moving should succeed): " + "; ".join(wrong)
+    if ":" not in name:
+        return name
+    module, _, rest = name.partition(":")
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        parser.error(f"cannot import {module!r} for {name!r}: {exc}")
+    return rest
 
 
 def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.demo import demo_experiments, run_demo, verdict
+
     start = time.perf_counter()
-    spec = DEMO_TASKS[args.task]
-    rows, _, png = _run_demo(Path(args.out), args.seed, args.task)
+    name = _import_task_module(args.task, parser)
+    known = demo_experiments()
+    if name not in known:
+        parser.error(f"--task must be one of {', '.join(known)} (or module:NAME), got {args.task!r}")
+    spec = known[name]
+    rows, _, png = run_demo(Path(args.out), args.seed, name)
     what, unit = rows[0]["progress"], rows[0]["progress_unit"]
-    headers = ["policy", f"stiffness ({spec['unit']})", "success", f"{what} ({unit})", "peak force (N)",
-               "max torque ratio", "time to success (s)"]  # fmt: skip
+    headers = ["policy", f"{spec.param} ({spec.unit})", "success", f"{what} ({unit})", "peak force (N)",
+               "max torque ratio", "time to success (s)", "ended by"]  # fmt: skip
     table = [[r["policy"], f"{r['stiffness']:g}", "yes" if r["success"] else "no",
-              f"{r['reached']:.2f} / {r['needed']:.2f}", f"{r['peak_force']:.2f}",
-              f"{r['max_torque_ratio']:.3f}", _fmt(r["time_to_success"])] for r in rows]  # fmt: skip
-    print(f"{spec['env_id']}, one episode each, task at its nominal pose\n")
+              f"{r['reached']:.2f} / {_fmt(r['needed'])}", f"{r['peak_force']:.2f}",
+              f"{r['max_torque_ratio']:.3f}", _fmt(r["time_to_success"]), r["ended_by"]] for r in rows]  # fmt: skip
+    print(f"{spec.env_id}, one episode each, task at its nominal pose\n")
     print(_table(headers, table))
     print()
-    print(_verdict(rows, spec["section"]))
+    print(verdict(rows, spec.section))
     print(f"Figure: {png}")
     print(f"({time.perf_counter() - start:.1f} s)")
     return 0
@@ -222,11 +157,13 @@ def _cmd_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _cmd_list(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.demo import demo_experiments
     from impedance_gym.policies import POLICY_NAMES
-    from impedance_gym.registration import ENV_IDS
+    from impedance_gym.registration import env_ids
 
-    print("environments: " + ", ".join(ENV_IDS))
+    print("environments: " + ", ".join(env_ids()))
     print("policies:     " + ", ".join(POLICY_NAMES))
+    print("experiments:  " + ", ".join(demo_experiments()))
     return 0
 
 
@@ -302,8 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
                           description="Stationary vs moving goal pose, as in the thesis's chapter 5 (default: "
                           "ButtonPress-v0 at 200 and 400 N/m): a table, a verdict against the thesis and a "
                           "figure.")  # fmt: skip
-    demo.add_argument("--task", choices=tuple(DEMO_TASKS), default="button",
-                      help="which experiment (default: button; knob: KnobTurn-v0, door: DoorOpen-v0)")  # fmt: skip
+    demo.add_argument("--task", default="button", metavar="NAME",
+                      help="which experiment: button (default), knob, door, or any registered by a task module "
+                      "(module:NAME imports module first)")  # fmt: skip
     demo.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default: ./demo_out)")
     demo.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
     demo.set_defaults(func=_cmd_demo, subparser=demo)

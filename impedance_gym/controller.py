@@ -42,7 +42,7 @@ import numpy as np
 from impedance_gym import se3
 from impedance_gym.jit import HAVE_NUMBA, njit
 from impedance_gym.robot import READY_QPOS, TORQUE_LIMITS, ArmIndices, DataViews
-from impedance_gym.rotations import mat_to_quat
+from impedance_gym.se3_scalar import quat_from_mat9
 
 ORIENTATION_MODES = ("quaternion", "euler")
 _WARNED: list[bool] = []
@@ -101,7 +101,7 @@ def impedance_acceleration(
                 + goal_mat[3 * i + 1] * ee_mat[3 * j + 1]
                 + goal_mat[3 * i + 2] * ee_mat[3 * j + 2]
             )
-    q_err = mat_to_quat(r)
+    q_err = quat_from_mat9(r)
     err = np.empty(6)
     err[0] = goal_pos[0] - ee_pos[0]
     err[1] = goal_pos[1] - ee_pos[1]
@@ -280,6 +280,16 @@ class ImpedanceController(DataViews):
         self._my = np.zeros(N_ARM)
         self.tau = np.zeros(N_ARM)  # last saturated command
         self.max_torque_ratio = 0.0  # last max |tau_i| / limit_i before saturation
+
+    @property
+    def jacobian_buffer(self) -> np.ndarray:
+        """(6, nv) scratch for J (the compiled paths fill its first 7 columns)."""
+        return self._jac
+
+    @property
+    def jdq_buffer(self) -> np.ndarray:
+        """(6,) scratch for Jdot qd."""
+        return self._jdq
 
     def _make_views(self, data: mujoco.MjData) -> tuple:
         m, site = self.model, self.arm.ee_site

@@ -37,6 +37,7 @@ import numpy.typing as npt
 __all__ = [
     "GimbalLockError",
     "adjoint",
+    "aligned_rotation",
     "analytic_jacobian_map",
     "analytic_jacobian_map_dot",
     "dq_conj",
@@ -630,3 +631,21 @@ def sclerp_path(T0: npt.ArrayLike, T1: npt.ArrayLike, n: int) -> FloatArray:
     a, rel = _sclerp_factors(T0, T1)
     taus = np.linspace(0.0, 1.0, count)
     return np.stack([dq_to_transform(dq_mul(a, dq_power(rel, float(t)))) for t in taus])
+
+
+def aligned_rotation(rotation: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """``rotation`` (3x3) turned the least so that its z axis lies along the unit ``axis``.
+
+    Parallel axes need no turn; anti-parallel ones turn by pi about the rotation's own x axis (any axis
+    normal to z would do; this one keeps the result deterministic instead of dividing by a zero cross).
+    """
+    z = rotation[:, 2]
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    cross = np.cross(z, axis)
+    sin, cos = float(np.linalg.norm(cross)), float(z @ axis)
+    angle = math.atan2(sin, cos)
+    if angle < 1e-12:
+        return rotation.copy()
+    if sin < 1e-12:  # anti-parallel
+        return so3_exp(rotation[:, 0] * math.pi) @ rotation
+    return so3_exp(cross / sin * angle) @ rotation

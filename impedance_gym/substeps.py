@@ -7,9 +7,10 @@ for noisy joint sensing ``mj_kinematics`` ... ``mj_rne``) directly through ctype
 sparse inertia (:func:`impedance_gym.controller.arm_jacobians`, ``arm_mass_times``, equal to
 ``mj_jacSite``/``mj_jacDot``/``mj_mulM`` to rounding), then the same compiled law and F/T kernels as the
 controller's numba backend (``impedance_acceleration``, ``saturated_torque``,
-:func:`impedance_gym.sensing._wrench_kernel`). ``InteractionEnv`` uses it when the controller backend
-is ``"numba"``; the Python loop in ``InteractionEnv._simulate_python`` is the reference it is tested
-against (``tests/test_substeps.py``).
+:func:`impedance_gym.sensing._wrench_kernel`). :class:`impedance_gym.simulation.Simulation` uses it when the controller
+backend is ``"numba"``; its Python loop (``Simulation._run_python``) is the reference it is tested against
+(``tests/test_substeps.py``). The loop binds named tuples of arrays (:class:`Handles`, :class:`ArmState`,
+:class:`LawArrays`, :class:`SensorArrays`, :class:`Monitors`), never an env object.
 
 The loop calls libmujoco through function addresses passed in at run time (an llvmlite ``inttoptr``
 intrinsic), not through ctypes objects baked into the code, so numba can cache the compiled loop on disk:
@@ -22,6 +23,7 @@ import ctypes
 import glob
 import math
 import os
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -90,52 +92,125 @@ else:  # pragma: no cover - the compiled loop is only used with numba
     _call_md = _call_rne = None
 
 
+class Handles(NamedTuple):
+    """libmujoco function addresses and the raw model/data pointers the loop calls them with."""
+
+    fns: np.ndarray  # (len(_FUNCTIONS),) int64 addresses
+    model: int
+    data: int
+    source: int  # the MjData the law reads: the measured one with joint noise, else ``data``
+    noisy: bool
+
+
+class ArmState(NamedTuple):
+    """The true state, the measured-state copy and the arm's addresses in them."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    measured_qpos: np.ndarray
+    measured_qvel: np.ndarray
+    arm_qadr: np.ndarray
+    arm_dof: np.ndarray
+
+
+class LawArrays(NamedTuple):
+    """What the impedance law reads (from the source MjData) and writes; see ImpedanceController.views."""
+
+    ee_pos: np.ndarray
+    ee_mat: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    bias: np.ndarray
+    passive: np.ndarray
+    cdof: np.ndarray
+    cdof_dot: np.ndarray
+    cvel_body: np.ndarray
+    origin: np.ndarray
+    mass_sparse: np.ndarray
+    m_rownnz: np.ndarray
+    m_rowadr: np.ndarray
+    m_colind: np.ndarray
+    jac: np.ndarray
+    jdq: np.ndarray
+    goal_pos: np.ndarray
+    goal_mat: np.ndarray
+    posture: np.ndarray
+    posture_stiffness: float
+    null_damping: float
+    pinv_damping2: float
+    torque_limits: np.ndarray
+    ctrl: np.ndarray
+    actuators: np.ndarray
+    tau: np.ndarray
+
+
+class SensorArrays(NamedTuple):
+    """What the wrist F/T compensation reads (see WristForceTorqueSensor.views) and the wrench buffers."""
+
+    force: np.ndarray
+    torque: np.ndarray
+    ft_mat: np.ndarray
+    ft_pos: np.ndarray
+    ee_pos: np.ndarray
+    com: np.ndarray
+    ximat: np.ndarray
+    inertia_diag: np.ndarray
+    origin: np.ndarray
+    cvel: np.ndarray
+    cacc: np.ndarray
+    hand_mass: float
+    wrench: np.ndarray  # noise-free h_e, written every physics step
+    measured_wrench: np.ndarray  # what the law sees: wrench + F/T noise
+
+
+class Monitors(NamedTuple):
+    """Running maxima of tracked task joints and MuJoCo's warning counters."""
+
+    track_qadr: np.ndarray
+    track_max: np.ndarray
+    warning_counts: np.ndarray
+    bad_warnings: np.ndarray
+
+
 @njit(cache=True)
-def substep_loop(
-    n, fns, m_ptr, d_ptr, dm_ptr, noisy,
-    d_qpos, d_qvel, dm_qpos, dm_qvel, arm_qadr, arm_dof, q_noise,
-    src_ee_pos, src_ee_mat, src_qpos, src_qvel, src_bias, src_passive,
-    src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_m, m_rownnz, m_rowadr, m_colind, jac, jdq,
-    goal_pos, goal_mat, kp, kd, md, posture, k_post, d_null, damping2, tau_limit,
-    ctrl, act, tau,
-    s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel, cacc, hand_mass,
-    wrench, measured_wrench, ft_noise, use_ft_noise, track_qadr, track_max, warning_counts, bad_warnings,
-):  # fmt: skip
+def substep_loop(n, h, s, law, kp, kd, md, sense, mon, q_noise, ft_noise, use_ft_noise):
     """n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
     step_ratio = 0.0
     saturated = False
     peak = 0.0
-    nv = d_qvel.shape[0]
+    nv = s.qvel.shape[0]
     y = np.empty(7)
     my = np.empty(7)
+    wrench, measured_wrench = sense.wrench, sense.measured_wrench
     for i in range(n):
-        _call_md(fns[STEP1], m_ptr, d_ptr)
-        if noisy:
-            for k in range(d_qpos.shape[0]):
-                dm_qpos[k] = d_qpos[k]
+        _call_md(h.fns[STEP1], h.model, h.data)
+        if h.noisy:
+            for k in range(s.qpos.shape[0]):
+                s.measured_qpos[k] = s.qpos[k]
             for k in range(nv):
-                dm_qvel[k] = d_qvel[k]
-            for k in range(arm_qadr.shape[0]):
-                dm_qpos[arm_qadr[k]] += q_noise[i, 0, k]
-                dm_qvel[arm_dof[k]] += q_noise[i, 1, k]
-            _call_md(fns[KINEMATICS], m_ptr, dm_ptr)
-            _call_md(fns[COM_POS], m_ptr, dm_ptr)
-            _call_md(fns[MAKE_M], m_ptr, dm_ptr)
-            _call_md(fns[COM_VEL], m_ptr, dm_ptr)
-            _call_md(fns[PASSIVE], m_ptr, dm_ptr)
-            _call_rne(fns[RNE], m_ptr, dm_ptr, 0, src_bias.ctypes.data)
-        arm_jacobians(src_ee_pos, src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_qvel, jac, jdq)
+                s.measured_qvel[k] = s.qvel[k]
+            for k in range(s.arm_qadr.shape[0]):
+                s.measured_qpos[s.arm_qadr[k]] += q_noise[i, 0, k]
+                s.measured_qvel[s.arm_dof[k]] += q_noise[i, 1, k]
+            _call_md(h.fns[KINEMATICS], h.model, h.source)
+            _call_md(h.fns[COM_POS], h.model, h.source)
+            _call_md(h.fns[MAKE_M], h.model, h.source)
+            _call_md(h.fns[COM_VEL], h.model, h.source)
+            _call_md(h.fns[PASSIVE], h.model, h.source)
+            _call_rne(h.fns[RNE], h.model, h.source, 0, law.bias.ctypes.data)
+        arm_jacobians(law.ee_pos, law.cdof, law.cdof_dot, law.cvel_body, law.origin, law.qvel, law.jac, law.jdq)
         for k in range(6):
             measured_wrench[k] = wrench[k] + ft_noise[i, k] if use_ft_noise else wrench[k]
-        impedance_acceleration(src_ee_pos, src_ee_mat, jac, jdq, src_qpos, src_qvel, goal_pos, goal_mat,
-                               measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, y)
-        arm_mass_times(src_m, m_rownnz, m_rowadr, m_colind, y, my)
-        r = saturated_torque(my, src_bias, src_passive, jac, measured_wrench, tau_limit, tau)
-        for k in range(act.shape[0]):
-            ctrl[act[k]] = tau[k]
-        _call_md(fns[STEP2], m_ptr, d_ptr)
-        _wrench_kernel(s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel,
-                       cacc, hand_mass, wrench)
+        impedance_acceleration(law.ee_pos, law.ee_mat, law.jac, law.jdq, law.qpos, law.qvel, law.goal_pos,
+                               law.goal_mat, measured_wrench, kp, kd, md, law.posture, law.posture_stiffness,
+                               law.null_damping, law.pinv_damping2, y)  # fmt: skip
+        arm_mass_times(law.mass_sparse, law.m_rownnz, law.m_rowadr, law.m_colind, y, my)
+        r = saturated_torque(my, law.bias, law.passive, law.jac, measured_wrench, law.torque_limits, law.tau)
+        for k in range(law.actuators.shape[0]):
+            law.ctrl[law.actuators[k]] = law.tau[k]
+        _call_md(h.fns[STEP2], h.model, h.data)
+        _wrench_kernel(sense.force, sense.torque, sense.ft_mat, sense.ft_pos, sense.ee_pos, sense.com, sense.ximat,
+                       sense.inertia_diag, sense.origin, sense.cvel, sense.cacc, sense.hand_mass, wrench)
         if r > step_ratio:
             step_ratio = r
         if r > 1.0:
@@ -143,15 +218,15 @@ def substep_loop(
         f = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
         if f > peak:
             peak = f
-        for k in range(track_qadr.shape[0]):
-            if d_qpos[track_qadr[k]] > track_max[k]:
-                track_max[k] = d_qpos[track_qadr[k]]
-        if not state_is_sane(d_qpos, d_qvel, warning_counts, bad_warnings):
+        for k in range(mon.track_qadr.shape[0]):
+            if s.qpos[mon.track_qadr[k]] > mon.track_max[k]:
+                mon.track_max[k] = s.qpos[mon.track_qadr[k]]
+        if not state_is_sane(s.qpos, s.qvel, mon.warning_counts, mon.bad_warnings):
             return step_ratio, saturated, peak, True
     # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
-    _call_md(fns[KINEMATICS], m_ptr, d_ptr)
-    _call_md(fns[COM_POS], m_ptr, d_ptr)
-    _call_md(fns[COM_VEL], m_ptr, d_ptr)
+    _call_md(h.fns[KINEMATICS], h.model, h.data)
+    _call_md(h.fns[COM_POS], h.model, h.data)
+    _call_md(h.fns[COM_VEL], h.model, h.data)
     return step_ratio, saturated, peak, False
 
 
@@ -196,56 +271,55 @@ def mujoco_functions() -> np.ndarray:
     return _FUNCTION_TABLE
 
 
-class SubstepRunner:
-    """Binds the compiled loop to one env's MjModel/MjData (and the measured-state MjData)."""
+class CompiledLoop:
+    """The compiled loop bound to one simulation's arrays (named structures, rebuilt when the MjData changes).
 
-    def __init__(self, env) -> None:
-        self.env = env
+    ``parts`` is the :class:`impedance_gym.simulation.Simulation` (model, data, measured state, controller,
+    sensor and buffers); the loop itself only ever sees the named tuples built here.
+    """
+
+    def __init__(self, parts) -> None:
+        self.parts = parts
         self.functions = mujoco_functions()
         self._bound_to = None
 
     def bind(self) -> None:
-        env = self.env
-        m, d, dm = env.model, env.data, env.measured.data
-        arm, sensor, ctrl = env.arm, env.sensor, env.controller
-        noisy = bool(env.joint_noise_std)
-        src = dm if noisy else d
-        self._bound_to = (d, dm)
-        self.static = (
-            m._address, d._address, src._address, noisy,
-            d.qpos, d.qvel, dm.qpos, dm.qvel, arm.qpos.astype(np.int64), arm.dof.astype(np.int64),
-        )  # fmt: skip
+        p = self.parts
+        m, d, dm = p.model, p.data, p.measured.data
+        arm, sensor, ctrl = p.arm, p.sensor, p.controller
         ee_body = int(m.site_bodyid[arm.ee_site])
         if _dof_chain(m, ee_body) != list(range(7)):
             raise ValueError("the compiled loop needs the hand's dof chain to be exactly the arm's dofs 0..6")
-        # the same views the controller's and the sensor's compiled entry points use, in the loop's order
-        self.src = (*ctrl.views(src), m.M_rownnz, m.M_rowadr, m.M_colind, ctrl._jac, ctrl._jdq)
-        self.sense = sensor.views(d)
-        self.ctrl_views = (d.ctrl, arm.actuator.astype(np.int64), ctrl.tau)
-        self.warnings = (d.warning.number, BAD_STATE_WARNINGS)
+        src = dm if p.noisy else d
+        self._bound_to = (d, dm)
+        self.handles = Handles(self.functions, m._address, d._address, src._address, p.noisy)
+        self.state = ArmState(d.qpos, d.qvel, dm.qpos, dm.qvel, arm.qpos.astype(np.int64), arm.dof.astype(np.int64))
+        self.law = LawArrays(
+            *ctrl.views(src), m.M_rownnz, m.M_rowadr, m.M_colind, ctrl.jacobian_buffer, ctrl.jdq_buffer,
+            p.goal_pos, p.goal_mat, ctrl.posture, ctrl.posture_stiffness, ctrl.null_damping, ctrl.pinv_damping2,
+            ctrl.torque_limits, d.ctrl, arm.actuator.astype(np.int64), ctrl.tau,
+        )  # fmt: skip
+        self.sense = SensorArrays(*sensor.views(d), p.wrench, p.measured_wrench)
+        self.monitors = Monitors(p.tracked_qpos, p.qpos_max, d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
         self._empty_ftnoise = np.zeros((1, 6))
 
-    def run(self, n: int, q_noise: np.ndarray | None, ft_noise: np.ndarray | None,
-            track_qadr: np.ndarray, track_max: np.ndarray) -> tuple[float, bool, float, bool]:
+    def run(self, n: int, q_noise: np.ndarray | None, ft_noise: np.ndarray | None) -> tuple[float, bool, float, bool]:
         """Run n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
-        env = self.env
-        if self._bound_to is None or self._bound_to[0] is not env.data or self._bound_to[1] is not env.measured.data:
+        p = self.parts
+        if (self._bound_to is None or self._bound_to[0] is not p.data or self._bound_to[1] is not p.measured.data
+                or self.monitors.track_max is not p.qpos_max):  # fmt: skip
             self.bind()
-        ctrl = env.controller
-        g = ctrl.gains
+        g = p.controller.gains
         return substep_loop(
-            n, self.functions, *self.static, self._empty_qnoise if q_noise is None else q_noise,
-            *self.src, env.goal_pos, env.goal_mat, g.kp, g.kd, g.md, ctrl.posture, ctrl.posture_stiffness,
-            ctrl.null_damping, ctrl.pinv_damping2, ctrl.torque_limits,
-            *self.ctrl_views, *self.sense, env.wrench, env._measured_wrench,
-            self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None, track_qadr, track_max,
-            *self.warnings,
+            n, self.handles, self.state, self.law, g.kp, g.kd, g.md, self.sense, self.monitors,
+            self._empty_qnoise if q_noise is None else q_noise,
+            self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None,
         )  # fmt: skip
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("functions", "static", "src", "sense", "ctrl_views", "warnings"):
+        for key in ("functions", "handles", "state", "law", "sense", "monitors"):
             state.pop(key, None)
         state["_bound_to"] = None
         return state

@@ -74,7 +74,7 @@ def test_spaces_info_and_hidden_stiffness(env_id):
     env = gym.make(env_id)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    grasping = env.unwrapped.grasp_body is not None
+    grasping = env.unwrapped.task.grasp is not None
     assert env.action_space.shape == ((7,) if grasping else (6,))
     _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated", "goal_pose",
@@ -163,7 +163,7 @@ def test_dense_reward_telescopes(env_id):
     env = gym.make(env_id)
     policy = make_policy("moving-goal", env)
     obs, info = env.reset(seed=2)
-    phi0 = env.unwrapped.potential()
+    phi0 = env.unwrapped.task.potential()
     total = costs = 0.0
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs, info))

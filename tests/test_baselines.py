@@ -21,7 +21,7 @@ import gymnasium  # noqa: E402
 from stable_baselines3.common.env_checker import check_env  # noqa: E402
 
 import impedance_gym  # noqa: E402, F401
-from impedance_gym.registration import ENV_IDS  # noqa: E402
+from impedance_gym import ENV_IDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ROOT / "baselines"

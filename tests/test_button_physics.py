@@ -16,13 +16,13 @@ def settle_against_button(stiffness: float, depth: float, travel: float = 0.02):
     env = gym.make("ButtonPress-v0", stiffness=stiffness, travel=travel, button_pos_range=(0, 0, 0))
     env.reset(seed=0)
     u = env.unwrapped
-    rot = u.pressing_rotation()
+    rot = u.task.pressing_rotation(u.ready_rotation)
     zero = np.zeros(6)
     for _ in range(60):  # approach: x_d 5 mm above the cap
-        u.set_goal(u.button_top - 0.005 * u.button_axis, rot)
+        u.set_goal(u.task.button_top - 0.005 * u.task.button_axis, rot)
         env.step(zero)
     for _ in range(150):
-        u.set_goal(u.button_top + depth * u.button_axis, rot)
+        u.set_goal(u.task.button_top + depth * u.task.button_axis, rot)
         _, _, _, _, info = env.step(zero)
     return u, info
 
@@ -31,15 +31,15 @@ def settle_against_button(stiffness: float, depth: float, travel: float = 0.02):
 def test_stationary_goal_settles_at_spring_equilibrium(stiffness):
     depth = 0.015
     u, info = settle_against_button(stiffness, depth)
-    x = u.button_travel
+    x = u.task.button_travel
     predicted = KP * depth / (KP + stiffness)
-    assert x < u.travel, "the button bottomed out: the spring model does not apply"
+    assert x < u.task.travel, "the button bottomed out: the spring model does not apply"
     assert x == pytest.approx(predicted, rel=0.03)
     # (c) the measured wrench along the axis equals the spring force k x (2 %)
-    force = info["ee_wrench"][:3] @ u.button_axis
+    force = info["ee_wrench"][:3] @ u.task.button_axis
     assert force == pytest.approx(stiffness * x, rel=0.02)
     # and the impedance spring: K_P times the goal offset from the hand
-    offset = (u.goal_pos - u.data.site_xpos[u.arm.ee_site]) @ u.button_axis
+    offset = (u.sim.goal_pos - u.data.site_xpos[u.sim.arm.ee_site]) @ u.task.button_axis
     assert KP * offset == pytest.approx(force, rel=0.02)
     # the hand is at rest
     assert np.linalg.norm(u.data.qvel[:7]) < 1e-3
@@ -48,5 +48,5 @@ def test_stationary_goal_settles_at_spring_equilibrium(stiffness):
 def test_stationary_goal_at_the_button_end_does_not_press_it():
     """Thesis trial 1: x_d at the end of a 5 mm, 200 N/m button stops at 150*5/(150+200) = 2.1 mm."""
     u, info = settle_against_button(200.0, 0.005, travel=0.005)
-    assert u.button_travel == pytest.approx(150 * 0.005 / 350, rel=0.03)
+    assert u.task.button_travel == pytest.approx(150 * 0.005 / 350, rel=0.03)
     assert not info["pressed"]

@@ -12,7 +12,7 @@ from support import run_scripted
 
 import impedance_gym  # noqa: F401
 from impedance_gym import se3
-from impedance_gym.env import OBS
+from impedance_gym.observations import OBS
 from impedance_gym.policies import make_policy
 from impedance_gym.policies.door import DoorObservation, guiding_poses, rotate_about_axis
 from impedance_gym.tasks.door import DOOR_OBS, KNOB_RADIUS
@@ -55,13 +55,13 @@ def test_static_hinge_torque_equals_k_theta(stiffness):
     assert info["grasped"] and not info["unstable"]
     theta = info["door_angle"]
     assert 0.1 < theta < 0.3  # short of the goal: the impedance spring balances the door spring
-    assert abs(u.data.qvel[u._dof]) < 1e-3
+    assert abs(u.data.qvel[u.task.spring.dof]) < 1e-3
     # the joint's passive (spring + damper) torque: k theta
     assert info["hinge_torque"] == pytest.approx(stiffness * theta, rel=0.01)
     # the measured wrench the hand exerts, taken about the hinge axis
     wrench = info["ee_wrench"]
-    tip = u.data.site_xpos[u.arm.ee_site]
-    moment = u.hinge_axis @ (wrench[3:] + np.cross(tip - u.hinge_pos, wrench[:3]))
+    tip = u.data.site_xpos[u.sim.arm.ee_site]
+    moment = u.task.hinge_axis @ (wrench[3:] + np.cross(tip - u.task.hinge_pos, wrench[:3]))
     assert moment == pytest.approx(stiffness * theta, rel=0.03)
     # and the hand stays on the knob's arc
     assert info["arc_deviation"] < 2e-3
@@ -72,14 +72,14 @@ def test_sclerp_guiding_poses_lie_on_the_knob_arc_with_the_screw_axis_on_the_hin
     env = make(door_pos_range=(0.02, 0.02, 0.02), door_yaw_range=0.1)
     env.reset(seed=3)
     u = env.unwrapped
-    start, c, a = u.knob_pose(0.0), u.hinge_pos, u.hinge_axis
+    start, c, a = u.task.knob_pose(0.0), u.task.hinge_pos, u.task.hinge_axis
     poses = guiding_poses(start, c, a, 0.6, 16)
     assert poses.shape == (16, 4, 4)
     for i, pose in enumerate(poses):
         angle = 0.6 * i / 15
         np.testing.assert_allclose(pose, rotate_about_axis(start, c, a, angle), atol=1e-9)
-        np.testing.assert_allclose(pose, u.knob_pose(angle), atol=1e-9)
-        assert u.arc_deviation_of(pose[:3, 3]) < 1e-9
+        np.testing.assert_allclose(pose, u.task.knob_pose(angle), atol=1e-9)
+        assert u.task.arc_deviation_of(pose[:3, 3]) < 1e-9
         v = pose[:3, 3] - c
         assert np.linalg.norm(v - (v @ a) * a) == pytest.approx(KNOB_RADIUS, abs=1e-9)
     # the world-frame screw from the first to the last pose: rotation 0.6 about the hinge line, no translation
@@ -97,7 +97,7 @@ def test_moving_goal_guides_follow_the_measured_grasp_on_the_arc():
     assert policy.guide_angles[-1] == pytest.approx(TARGET + policy.end_margin, abs=1e-6)
     for pose, angle in zip(policy.guides, policy.guide_angles, strict=True):
         np.testing.assert_allclose(pose, policy.pose_at(angle), atol=1e-9)
-        assert u.arc_deviation_of(pose[:3, 3]) < 2e-3  # the grasp engages within 1 cm of the knob
+        assert u.task.arc_deviation_of(pose[:3, 3]) < 2e-3  # the grasp engages within 1 cm of the knob
 
 
 # -- the thesis's door experiment --------------------------------------------------------------------------------
@@ -193,18 +193,18 @@ def test_observation_layout_and_info():
         assert key in info
     obs, _, _, _, info = env.step(np.array([0.3, 0.0, -0.2, 0.0, 0.0, 0.0, 1.0], dtype=np.float32))
     u = env.unwrapped
-    hand = u.data.site_xpos[u.arm.ee_site]
-    rot = u.data.site_xmat[u.arm.ee_site].reshape(3, 3)
+    hand = u.data.site_xpos[u.sim.arm.ee_site]
+    rot = u.data.site_xmat[u.sim.arm.ee_site].reshape(3, 3)
     np.testing.assert_allclose(obs[OBS["hand_pos"]], hand, atol=1e-12)
-    np.testing.assert_allclose(obs[DOOR_OBS["knob_rel_pos"]], rot.T @ (u.knob_pos - hand), atol=1e-12)
-    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_pos"]], rot.T @ (u.hinge_pos - hand), atol=1e-12)
-    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_axis"]], rot.T @ u.hinge_axis, atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["knob_rel_pos"]], rot.T @ (u.task.knob_pos - hand), atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_pos"]], rot.T @ (u.task.hinge_pos - hand), atol=1e-12)
+    np.testing.assert_allclose(obs[DOOR_OBS["hinge_rel_axis"]], rot.T @ u.task.hinge_axis, atol=1e-12)
     assert obs[DOOR_OBS["door_angle"]] == info["door_angle"] == 0.0
     assert obs[DOOR_OBS["target_angle"]] == pytest.approx(TARGET)
     assert obs[DOOR_OBS["grasped"]] == 0.0 and not info["grasped"]  # the hand is far from the knob
     ob = DoorObservation(obs)
-    np.testing.assert_allclose(ob.knob_pos, u.knob_pos, atol=1e-12)
-    np.testing.assert_allclose(ob.knob_axis, u.knob_pose()[:3, 2], atol=1e-12)
+    np.testing.assert_allclose(ob.knob_pos, u.task.knob_pos, atol=1e-12)
+    np.testing.assert_allclose(ob.knob_axis, u.task.knob_pose()[:3, 2], atol=1e-12)
     for key in ("door_angle", "hinge_torque", "arc_deviation", "arc_deviation_max", "is_success",
                 "reward_shaping", "reward_potential", "reward_arc"):
         assert key in info

@@ -15,7 +15,8 @@ import pytest
 from support import gl_unavailable
 
 import impedance_gym
-from impedance_gym.env import MAX_GOAL_OFFSET, OBS
+from impedance_gym.actions import MAX_GOAL_OFFSET
+from impedance_gym.observations import OBS
 from impedance_gym.tasks.button import BUTTON_OBS
 
 
@@ -105,12 +106,12 @@ def test_goal_delta_moves_the_goal_by_the_documented_step_and_bounds_it():
     env = make()
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
-    g0 = u.goal_pos.copy()
+    g0 = u.sim.goal_pos.copy()
     env.step(np.array([1.0, 0, 0, 0, 0, 0]))
-    assert u.goal_pos - g0 == pytest.approx([0.01, 0.0, 0.0], abs=1e-12)
+    assert u.sim.goal_pos - g0 == pytest.approx([0.01, 0.0, 0.0], abs=1e-12)
     for _ in range(30):  # push the goal away much faster than the hand can follow
         env.step(np.array([0, 1.0, 0, 0, 0, 0]))
-        assert np.linalg.norm(u.goal_pos - u.data.site_xpos[u.arm.ee_site]) <= MAX_GOAL_OFFSET + 1e-9
+        assert np.linalg.norm(u.sim.goal_pos - u.data.site_xpos[u.sim.arm.ee_site]) <= MAX_GOAL_OFFSET + 1e-9
 
 
 def test_observation_layout_matches_the_state():
@@ -121,11 +122,11 @@ def test_observation_layout_matches_the_state():
     u = env.unwrapped
     assert env.observation_space.shape == (47,)
     np.testing.assert_allclose(obs[OBS["qpos"]], u.data.qpos[:7])
-    np.testing.assert_allclose(obs[OBS["hand_pos"]], u.data.site_xpos[u.arm.ee_site], atol=1e-12)
-    rot = u.data.site_xmat[u.arm.ee_site].reshape(3, 3)
-    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_pos"]], rot.T @ (u.button_top - obs[OBS["hand_pos"]]))
-    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_axis"]], rot.T @ u.button_axis)
-    np.testing.assert_allclose(obs[OBS["goal_rel_pos"]], rot.T @ (u.goal_pos - obs[OBS["hand_pos"]]), atol=1e-12)
+    np.testing.assert_allclose(obs[OBS["hand_pos"]], u.data.site_xpos[u.sim.arm.ee_site], atol=1e-12)
+    rot = u.data.site_xmat[u.sim.arm.ee_site].reshape(3, 3)
+    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_pos"]], rot.T @ (u.task.button_top - obs[OBS["hand_pos"]]))
+    np.testing.assert_allclose(obs[BUTTON_OBS["button_rel_axis"]], rot.T @ u.task.button_axis)
+    np.testing.assert_allclose(obs[OBS["goal_rel_pos"]], rot.T @ (u.sim.goal_pos - obs[OBS["hand_pos"]]), atol=1e-12)
 
 
 def test_pressed_latch_is_observed():
@@ -147,7 +148,7 @@ def test_pressed_latch_is_observed():
     flags = np.array([f for f, _ in seen])
     assert flags[0] == 0.0 and flags[-1] == 1.0 and np.all(np.diff(flags) >= 0)  # latches once
     # the released button looks like the untouched one except for the flag
-    assert seen[-1][1] < 0.2 * env.unwrapped.travel and seen[0][1] < 0.2 * env.unwrapped.travel
+    assert seen[-1][1] < 0.2 * env.unwrapped.task.travel and seen[0][1] < 0.2 * env.unwrapped.task.travel
 
 
 def test_info_keys():
@@ -230,7 +231,7 @@ def _episode_return(hold: bool) -> tuple[float, dict, float, float]:
         policy.stall_ratio = -1.0
         policy.force_limit = np.inf
     obs, info = env.reset(seed=0)
-    phi0 = env.unwrapped.potential()
+    phi0 = env.unwrapped.task.potential()
     total = ctrl = 0.0
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs, info))
@@ -255,8 +256,8 @@ def test_slamming_the_button_exceeds_the_force_limit_and_ends_the_episode():
     env = make(action_mode="goal_absolute", stiffness=400.0, button_pos_range=(0.0, 0.0, 0.0))
     obs, info = env.reset(seed=0)
     u = env.unwrapped
-    low, high = u.task_box()
-    target = u.button_top + 0.05 * u.button_axis
+    low, high = u.task.task_box
+    target = u.task.button_top + 0.05 * u.task.button_axis
     action = np.zeros(6)
     action[:3] = 2.0 * (target - low) / (high - low) - 1.0
     for _ in range(100):

@@ -11,7 +11,7 @@ import pytest
 
 import impedance_gym  # noqa: F401
 from impedance_gym import se3
-from impedance_gym.env import OBS
+from impedance_gym.observations import OBS
 from impedance_gym.policies import make_policy
 from impedance_gym.policies.knob import guiding_poses, rotation_about_axis
 from impedance_gym.robot import TORQUE_LIMITS
@@ -29,14 +29,14 @@ def grasp_knob(env, seed: int = 0):
     """Drive x_d (set_goal) to the pre-grasp pose, onto the grasp point, and close the hand."""
     u = env.unwrapped
     env.reset(seed=seed)
-    rot = u.grasping_rotation()
-    pre = u.grasp_point - 0.05 * u.knob_axis
+    rot = u.task.grasping_rotation(u.ready_rotation)
+    pre = u.task.grasp_point - 0.05 * u.task.knob_axis
     path = se3.sclerp_path(u.hand_pose(), se3.make_transform(rot, pre), 60)
     action = np.zeros(env.action_space.shape)
     for pose in path:
         u.set_goal(pose[:3, 3], pose[:3, :3])
         env.step(action)
-    for target, steps in ((pre, 20), (u.grasp_point, 30)):
+    for target, steps in ((pre, 20), (u.task.grasp_point, 30)):
         for _ in range(steps):
             u.set_goal(target, rot)
             env.step(action)
@@ -53,7 +53,8 @@ def settle_with_stationary_goal(stiffness: float, goal_angle: float):
     grasp_pose = u.hand_pose()
     n_ramp = int(math.ceil(goal_angle / 0.02))
     for i in range(n_ramp + 100):
-        pose = rotation_about_axis(u.knob_centre, u.knob_axis, goal_angle * min(1.0, (i + 1) / n_ramp)) @ grasp_pose
+        turn = goal_angle * min(1.0, (i + 1) / n_ramp)
+        pose = rotation_about_axis(u.task.knob_centre, u.task.knob_axis, turn) @ grasp_pose
         u.set_goal(pose[:3, 3], pose[:3, :3])
         _, _, _, _, info = env.step(action)
     return u, info, grasp_pose[:3, :3]
@@ -63,22 +64,22 @@ def settle_with_stationary_goal(stiffness: float, goal_angle: float):
 @pytest.mark.parametrize("stiffness, goal_angle", [(5.0, 1.2), (10.0, 1.2), (10.0, 0.6), (20.0, 0.6)])
 def test_stationary_goal_settles_where_the_arm_and_the_knob_springs_balance(stiffness, goal_angle):
     u, info, grasp_rot = settle_with_stationary_goal(stiffness, goal_angle)
-    theta = u.knob_angle
-    assert theta < u.max_angle, "the knob reached its end stop: the spring model does not apply"
+    theta = u.task.knob_angle
+    assert theta < u.task.max_angle, "the knob reached its end stop: the spring model does not apply"
     assert info["grasped"] and not info["unstable"]
     # K_P,rot (theta_d - theta) = k theta (small-angle impedance law), 3 %
     assert theta == pytest.approx(KP_ROT * goal_angle / (KP_ROT + stiffness), rel=0.03)
     # the quaternion law exactly, with the hand's own turn phi (the knob lags it by the grasp's compliance):
     # 2 K_P sin((theta_d - phi) / 2) = k theta, 1 %
-    phi = se3.so3_log(u.hand_pose()[:3, :3] @ grasp_rot.T) @ u.knob_axis
+    phi = se3.so3_log(u.hand_pose()[:3, :3] @ grasp_rot.T) @ u.task.knob_axis
     assert 0.0 <= phi - theta < 0.002
     assert 2 * KP_ROT * math.sin(0.5 * (goal_angle - phi)) == pytest.approx(stiffness * theta, rel=0.01)
     # the measured moment about the axis is the spring torque k theta (2 %), and the hand is at rest
-    assert info["ee_wrench"][3:] @ u.knob_axis == pytest.approx(stiffness * theta, rel=0.02)
+    assert info["ee_wrench"][3:] @ u.task.knob_axis == pytest.approx(stiffness * theta, rel=0.02)
     # the hand and the knob are at rest (the arm's self-motion, free in the closed chain, settles slower)
     twist = np.zeros(6)
-    mujoco.mj_objectVelocity(u.model, u.data, mujoco.mjtObj.mjOBJ_SITE, u.arm.ee_site, twist, 0)
-    assert np.linalg.norm(twist) < 1e-3 and abs(u.data.qvel[u._dof]) < 1e-3
+    mujoco.mj_objectVelocity(u.model, u.data, mujoco.mjtObj.mjOBJ_SITE, u.sim.arm.ee_site, twist, 0)
+    assert np.linalg.norm(twist) < 1e-3 and abs(u.data.qvel[u.task.spring.dof]) < 1e-3
     # turning the knob is wrist roll: w2 carries the spring torque
     assert info["joint_torque"][W2] == pytest.approx(stiffness * theta, rel=0.03)
 
@@ -86,7 +87,7 @@ def test_stationary_goal_settles_where_the_arm_and_the_knob_springs_balance(stif
 def test_thesis_trial_1_stationary_goal_stops_short_of_the_range():
     """x_d turned 1.2 rad against 10 N m/rad settles at 150 * 1.2 / 160 = 1.125 rad < 95 % of 1.4 rad."""
     u, info, _ = settle_with_stationary_goal(10.0, 1.2)
-    assert u.knob_angle == pytest.approx(1.125, rel=0.01)
+    assert u.task.knob_angle == pytest.approx(1.125, rel=0.01)
     assert not info["is_success"]
 
 
@@ -95,14 +96,14 @@ def test_releasing_the_grasp_lets_the_spring_turn_the_knob_back():
     u, action = grasp_knob(env)
     grasp_pose = u.hand_pose()
     for i in range(40):
-        pose = rotation_about_axis(u.knob_centre, u.knob_axis, 0.02 * (i + 1)) @ grasp_pose
+        pose = rotation_about_axis(u.task.knob_centre, u.task.knob_axis, 0.02 * (i + 1)) @ grasp_pose
         u.set_goal(pose[:3, 3], pose[:3, :3])
         env.step(action)
-    assert u.knob_angle > 0.5
+    assert u.task.knob_angle > 0.5
     action[-1] = -1.0
     for _ in range(50):
         _, _, _, _, info = env.step(action)
-    assert not info["grasped"] and u.knob_angle < 0.01
+    assert not info["grasped"] and u.task.knob_angle < 0.01
 
 
 def test_grasp_needs_the_hand_at_the_grasp_site():
@@ -120,10 +121,10 @@ def test_sclerp_guiding_poses_lie_on_the_knob_arc():
     env = make(knob_yaw_range=0.4)
     env.reset(seed=5)
     u = env.unwrapped
-    c, axis = u.knob_centre, u.knob_axis
+    c, axis = u.task.knob_centre, u.task.knob_axis
     # a grasp pose slightly off the axis and tilted, so that the arc has a radius and the test bites
-    rot = se3.so3_exp([0.05, -0.1, 0.2]) @ u.grasping_rotation()
-    grasp = se3.make_transform(rot, u.grasp_point + np.array([0.004, 0.0, -0.003]))
+    rot = se3.so3_exp([0.05, -0.1, 0.2]) @ u.task.grasping_rotation(u.ready_rotation)
+    grasp = se3.make_transform(rot, u.task.grasp_point + np.array([0.004, 0.0, -0.003]))
     angle, n = 1.75, 19
     poses = guiding_poses(grasp, c, axis, angle, n)
     assert poses.shape == (n, 4, 4)
@@ -181,12 +182,12 @@ def test_observation_layout_matches_the_state():
     u = env.unwrapped
     hand = obs[OBS["hand_pos"]]
     rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
-    np.testing.assert_allclose(hand + rot @ obs[KNOB_OBS["grasp_rel_pos"]], u.grasp_point, atol=1e-12)
-    np.testing.assert_allclose(hand + rot @ obs[KNOB_OBS["knob_rel_pos"]], u.knob_centre, atol=1e-12)
-    np.testing.assert_allclose(rot @ obs[KNOB_OBS["knob_rel_axis"]], u.knob_axis, atol=1e-12)
-    np.testing.assert_allclose(u.data.site_xpos[u._grasp[1]], u.grasp_point, atol=1e-9)  # site = documented point
-    np.testing.assert_allclose(u.data.site_xmat[u._grasp[1]][2::3], u.knob_axis, atol=1e-9)  # site z = axis
-    assert obs[KNOB_OBS["knob_angle"]] == info["knob_angle"] == u.knob_angle
+    np.testing.assert_allclose(hand + rot @ obs[KNOB_OBS["grasp_rel_pos"]], u.task.grasp_point, atol=1e-12)
+    np.testing.assert_allclose(hand + rot @ obs[KNOB_OBS["knob_rel_pos"]], u.task.knob_centre, atol=1e-12)
+    np.testing.assert_allclose(rot @ obs[KNOB_OBS["knob_rel_axis"]], u.task.knob_axis, atol=1e-12)
+    np.testing.assert_allclose(u.data.site_xpos[u.grasp.site], u.task.grasp_point, atol=1e-9)  # site = documented point
+    np.testing.assert_allclose(u.data.site_xmat[u.grasp.site][2::3], u.task.knob_axis, atol=1e-9)  # site z = axis
+    assert obs[KNOB_OBS["knob_angle"]] == info["knob_angle"] == u.task.knob_angle
     assert obs[KNOB_OBS["grasped"]] == 0.0
     assert {"reward_shaping", "reward_potential", "reward_success", "reward_ctrl"} <= set(info)
     sparse = make(reward_type="sparse")

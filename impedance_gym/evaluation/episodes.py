@@ -134,7 +134,8 @@ def run_episode(
     trace = None
     if record:
         trace = {key: _stack(values) for key, values in rows.items()}
-        limits = getattr(getattr(env.unwrapped, "controller", None), "torque_limits", None)
+        sim = getattr(env.unwrapped, "sim", None)
+        limits = None if sim is None else sim.controller.torque_limits
         if limits is not None:
             trace["torque_limits"] = np.asarray(limits, dtype=float).copy()
     return EpisodeResult(
@@ -158,8 +159,8 @@ def make_env_and_policy(env_id: str, policy_name: str, env_kwargs: dict[str, Any
     Bad ids, kwargs or policy names raise :class:`InvalidConfigError` (a ``ValueError``) with the reason.
     """
     import impedance_gym  # noqa: F401  (registers the ids)
+    from impedance_gym import ENV_IDS
     from impedance_gym.policies import make_policy
-    from impedance_gym.registration import ENV_IDS
 
     try:
         env = gymnasium.make(env_id, **(env_kwargs or {}))

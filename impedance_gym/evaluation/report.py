@@ -119,7 +119,7 @@ def _door_arc_figure(path: Path, seed: int = 0) -> dict[str, float]:
         env, pol = make_env_and_policy("DoorOpen-v0", policy, {"door_pos_range": (0.0, 0.0, 0.0)})
         try:
             result = run_episode(env, pol, seed, record=True)
-            door = env.unwrapped
+            door = env.unwrapped.task
             angles = np.linspace(0.0, door.target_angle, 100)
             arc = np.array([door.knob_pose(a)[:3, 3] for a in angles])
             hand = np.asarray(result.trace["hand_pos"])
@@ -185,7 +185,7 @@ def _row(summary, policy: str, **where) -> dict[str, Any]:
 
 def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = None, progress: bool = True) -> Path:
     """Run every experiment (resumable) and write ``out_dir/report.md``; returns its path."""
-    from impedance_gym.cli import DEMO_TASKS, _run_demo
+    from impedance_gym.evaluation.demo import demo_experiments, run_demo
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -286,9 +286,10 @@ def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = N
 
     # -- time series ----------------------------------------------------------------------------------
     add("\n## Time series (as the thesis's chapter 5 figures)\n")
-    for task, spec in DEMO_TASKS.items():
-        _, _, png = _run_demo(out, 0, task)
-        add(f"### {spec['env_id']}\n\n![{task}]({png.name})\n")
+    thesis_experiments = demo_experiments()
+    for task in ("button", "knob", "door"):  # the thesis's three (chapter 5)
+        _, _, png = run_demo(out, 0, task)
+        add(f"### {thesis_experiments[task].env_id}\n\n![{task}]({png.name})\n")
     report = out / "report.md"
     report.write_text("\n".join(text) + "\n")
     return report

@@ -116,8 +116,6 @@ LEADING_COLUMNS = ("env_id", "policy")
 METRIC_COLUMNS = ("episode", "seed", "is_success", "time_to_success", "steps", "peak_force", "max_torque_ratio",
                   "energy", "torque_saturated", "unstable", "return", "env_stiffness")  # fmt: skip
 RESERVED = frozenset({*LEADING_COLUMNS, *METRIC_COLUMNS, "error", "key", "hinge_torque_max", "max_episode_steps"})
-# task info entries that are per-step and whose episode maximum of |value| is also recorded (as <key>_max)
-TRACK_MAX = ("hinge_torque",)
 
 
 # -- parameters and the grid --------------------------------------------------------------------------
@@ -383,7 +381,7 @@ class _EpisodeMetrics(gymnasium.Wrapper):
         obs, reward, terminated, truncated, info = super().step(action)
         u = self.env.unwrapped
         tau = np.asarray(info.get("joint_torque", ()), dtype=float)
-        qd = np.asarray(u.data.qvel[u.arm.dof], dtype=float)
+        qd = np.asarray(u.data.qvel[u.sim.arm.dof], dtype=float)
         power = float(np.sum(np.abs(tau * qd))) if tau.shape == qd.shape else math.nan
         if math.isfinite(power):
             self.energy += power * float(u.dt)
@@ -394,7 +392,7 @@ class _EpisodeMetrics(gymnasium.Wrapper):
                 self.task[key] = bool(value)
             elif _is_number(value) and math.isfinite(float(value)):
                 self.task[key] = float(value)
-                if key in TRACK_MAX:
+                if key in u.task.track_abs_max:
                     self.maxima[f"{key}_max"] = max(self.maxima.get(f"{key}_max", 0.0), abs(float(value)))
         return obs, reward, terminated, truncated, info
 

@@ -2,7 +2,7 @@
 
 Each written frame is the offscreen camera image (``render_mode="rgb_array"``) with a strip chart panel of the
 same size on its right: the measured contact force magnitude ``||info["ee_wrench"][:3]||`` (N) and, below it,
-the task's progress (button travel in mm, knob or door angle in degrees, with the success target dashed), both
+the task's progress (its :class:`impedance_gym.tasks.base.ProgressMetric`, with the success target dashed), both
 from reset up to the frame's time. The chart is one reused matplotlib figure on an Agg canvas; its axes are
 drawn once (again only when a limit has to grow) and the lines are blitted onto that background per frame.
 
@@ -24,33 +24,21 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 _RENDER_KWARGS = ("render_mode", "width", "height", "camera")
 
 
-def _progress_spec(env, info: dict[str, Any]) -> tuple[str, str, float, float | None] | None:
-    """(info key, label, scale to display units, target in display units or None) of the task's progress.
-
-    The task is recognised by the unwrapped env's attribute of the same name as the info entry (reset's info
-    does not carry it; :func:`_progress_value` falls back to that attribute).
-    """
-    u = env.unwrapped
-    if hasattr(u, "button_travel"):
-        travel = getattr(u, "travel", None)
-        return "button_travel", "button travel (mm)", 1e3, None if travel is None else 1e3 * float(travel)
-    if hasattr(u, "knob_angle"):
-        max_angle = getattr(u, "max_angle", None)
-        return "knob_angle", "knob angle (deg)", math.degrees(1.0), (
-            None if max_angle is None else math.degrees(0.95 * float(max_angle)))  # fmt: skip
-    if hasattr(u, "door_angle"):
-        target = info.get("target_angle", getattr(u, "target_angle", None))
-        return "door_angle", "door angle (deg)", math.degrees(1.0), None if target is None else math.degrees(target)
-    return None
+def _progress_spec(env) -> tuple[str, str, float, float | None] | None:
+    """(info key, label, scale to display units, target in display units or None) of the task's progress."""
+    task = env.unwrapped.task
+    metric = task.progress
+    if metric is None:
+        return None
+    target = task.progress_target()
+    shown = None if target is None else metric.scale * target
+    return metric.key, f"{metric.label} ({metric.unit})", metric.scale, shown
 
 
-def _progress_value(env, info: dict[str, Any], key: str, scale: float) -> float:
-    value = info.get(key)
-    if value is None:
-        value = getattr(env.unwrapped, key, math.nan)
+def _progress_value(info: dict[str, Any], key: str, scale: float) -> float:
     try:
-        return float(value) * scale
-    except (TypeError, ValueError):
+        return float(info[key]) * scale
+    except (KeyError, TypeError, ValueError):
         return math.nan
 
 
@@ -204,13 +192,13 @@ def record_episode(
         fps = float(fps) if fps is not None else render_fps / every
         limit = getattr(env.spec, "max_episode_steps", None) if env.spec is not None else None
         t0 = float(info.get("time", 0.0))
-        progress = _progress_spec(env, info)
+        progress = _progress_spec(env)
         first = env.render()
         h, w = first.shape[:2]
         chart = ForceChart(w, h, (limit or 100) * dt, None if progress is None else (progress[1], progress[3]))
         times, forces, prog = [0.0], [0.0], []
         if progress is not None:
-            prog.append(_progress_value(env, info, progress[0], progress[2]))
+            prog.append(_progress_value(info, progress[0], progress[2]))
         out.parent.mkdir(parents=True, exist_ok=True)
         writer = _open_writer(out, fps)
         success = False
@@ -235,7 +223,7 @@ def record_episode(
             if math.isfinite(force):
                 peak = max(peak, force)
             if progress is not None:
-                prog.append(_progress_value(env, info, progress[0], progress[2]))
+                prog.append(_progress_value(info, progress[0], progress[2]))
             success = success or bool(info.get("is_success", False))
             done = terminated or truncated
             if steps % every == 0 or done:

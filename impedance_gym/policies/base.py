@@ -1,15 +1,17 @@
-"""What every scripted policy shares: turning a target goal pose into an action of the env's action mode."""
+"""What every scripted policy shares: reading the observation, noticing a new episode, and turning a
+target goal pose into an action (through the env's :class:`impedance_gym.actions.ActionMap`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import GOAL_ABSOLUTE_ANGLE, MAX_GOAL_ROTATION_STEP, MAX_GOAL_STEP, OBS
+from impedance_gym.actions import MAX_GOAL_ROTATION_STEP, ActionMap
+from impedance_gym.observations import OBS
 
 
 class ArmObservation:
-    """World-frame arm quantities read from the shared part of an observation (``impedance_gym.env.OBS``).
+    """World-frame arm quantities read from the shared part of an observation (``impedance_gym.observations.OBS``).
 
     Tasks' observation readers subclass it and add their part (positions given relative to the hand, in
     the hand frame, come back to the world frame with :meth:`point` and :meth:`direction`).
@@ -40,37 +42,43 @@ class ArmObservation:
 
     def aligned_rotation(self, axis: np.ndarray) -> np.ndarray:
         """The hand's current orientation turned the least so that its z axis lies along ``axis``."""
-        z = self.hand_rot[:, 2]
-        axis = axis / np.linalg.norm(axis)
-        cross = np.cross(z, axis)
-        angle = float(np.arctan2(np.linalg.norm(cross), z @ axis))
-        if angle < 1e-9:
-            return self.hand_rot
-        return se3.so3_exp(cross / np.linalg.norm(cross) * angle) @ self.hand_rot
+        return se3.aligned_rotation(self.hand_rot, axis)
 
 
 class ScriptedPolicy:
     """Base: a callable ``policy(obs, info) -> action``; ``phase`` tells which phase of the script runs.
 
-    Built from the env only to know the action format (mode, task box, grasp command); it never reads
-    the env's hidden properties.
+    Built from the env only to know the action format (its :class:`ActionMap`: mode, task box, grasp
+    command); it never reads the env's hidden properties. A policy notices a new episode by itself: the
+    ``info`` of a reset (simulated time 0, or time running backwards) resets its state, so one policy can
+    be reused across episodes (pass ``info``; without it, call :meth:`reset` after ``env.reset``).
+    Subclasses implement :meth:`act`.
     """
 
     name = ""
+    goal_speed = 0.004  # m per env step (0.2 m/s): how fast the scripts move x_d towards a target
 
     def __init__(self, env) -> None:
-        u = env.unwrapped
-        self.action_mode = u.action_mode
-        self.task_box = u.task_box()
-        self.nominal_rotation = u.nominal_goal_rotation()  # fixed per env: the goal_absolute reference
-        self.has_grasp = u.grasp_body is not None
+        self.actions: ActionMap = env.unwrapped.actions
+        self.action_mode = self.actions.mode
         self.grasp_command = -1.0
         self.phase = 0
+        self._last_time: float | None = None
 
     def reset(self) -> None:
         self.phase = 0
+        self._last_time = None
 
-    goal_speed = 0.004  # m per env step (0.2 m/s): how fast the scripts move x_d towards a target
+    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        time = None if info is None else info.get("time")
+        if time is not None:
+            if self._last_time is not None and time <= self._last_time:
+                self.reset()
+            self._last_time = float(time)
+        return self.act(obs, info)
+
+    def act(self, obs: np.ndarray, info: dict | None) -> np.ndarray:
+        raise NotImplementedError
 
     def action_towards(self, ob, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Move x_d towards (pos, rot) at ``goal_speed``; ``ob`` has world-frame goal_pos, goal_rot."""
@@ -84,26 +92,4 @@ class ScriptedPolicy:
         dist = float(np.linalg.norm(step))
         if dist > self.goal_speed:
             step *= self.goal_speed / dist
-        rotation = se3.so3_log(rot @ ob.goal_rot.T)  # world frame
-        if self.action_mode == "goal_absolute":
-            low, high = self.task_box
-            normalised = np.clip(2.0 * (ob.goal_pos + step - low) / (high - low) - 1.0, -1.0, 1.0)
-            relative = se3.so3_log(rot @ self.nominal_rotation.T)  # world frame, |.| <= pi
-            action = np.concatenate([normalised, relative / GOAL_ABSOLUTE_ANGLE])
-        else:
-            dpos = step / MAX_GOAL_STEP
-            drot = rotation / MAX_GOAL_ROTATION_STEP
-            # keep the direction: scale each part as a whole into the unit box
-            dpos /= max(1.0, float(np.abs(dpos).max()))
-            drot /= max(1.0, float(np.abs(drot).max()))
-            action = np.concatenate([dpos, drot])
-            if self.action_mode == "variable_impedance":
-                action = np.concatenate([action, np.zeros(6)])  # scale 4**0 = 1: the fixed K_P
-        if self.has_grasp:
-            action = np.concatenate([action, [self.grasp_command]])
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
-
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
-        raise NotImplementedError
-
-
+        return self.actions.encode(ob.goal_pos, ob.goal_rot, step, rot, self.grasp_command)

@@ -46,7 +46,7 @@ class ButtonObservation(ArmObservation):
 class StationaryGoalPolicy(ScriptedPolicy):
     name = "stationary-goal"
 
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = ButtonObservation(obs)
         if self.phase == 0:
             self.target = ob.button_top + NOMINAL_TRAVEL * ob.axis
@@ -67,7 +67,7 @@ class MovingGoalPolicy(ScriptedPolicy):
     force_limit = 40.0  # N
     torque_ratio_limit = 0.95
 
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = ButtonObservation(obs)
         if self.phase == 0:
             self.rot = ob.pressing_rotation()

@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import MAX_GOAL_OFFSET
+from impedance_gym.actions import MAX_GOAL_OFFSET
 from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.door import DOOR_OBS
 
@@ -95,7 +95,7 @@ class _DoorPolicy(ScriptedPolicy):
         super().reset()
         self.grasp_command = -1.0
 
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = DoorObservation(obs)
         if self.phase == 0:
             self.rot = ob.grasp_rotation()

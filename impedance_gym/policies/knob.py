@@ -113,7 +113,7 @@ class _KnobScript(ScriptedPolicy):
 class StationaryGoalPolicy(_KnobScript):
     name = "stationary-goal"
 
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = KnobObservation(obs)
         if self.phase <= 1:
             action = self._grasp_phase(ob)
@@ -138,7 +138,7 @@ class MovingGoalPolicy(_KnobScript):
     torque_ratio_limit = 0.97
     pull_back = 0.01  # m
 
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = KnobObservation(obs)
         if self.phase <= 1:
             action = self._grasp_phase(ob)

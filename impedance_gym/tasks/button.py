@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
+from impedance_gym.tasks.base import Experiment, ProgressMetric, SpringJoint, Task
+from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 BUTTON_NOMINAL_POS = np.array([0.62, 0.0, 0.70])  # world position of the button mount (desk top)
 TASK_BOX = (np.array([0.40, -0.30, 0.60]), np.array([0.85, 0.30, 1.05]))  # goal positions, world (m)
@@ -19,7 +21,10 @@ PRESSED_FRACTION = 0.95  # pressed: travel >= 95 % of the full travel
 RELEASED_FRACTION = 0.20  # released: travel back below 20 % of the full travel after a press
 
 
-# task part of the observation, after the shared part (impedance_gym.env.OBS)
+MIN_TRAVEL, MAX_TRAVEL = 0.001, 0.02  # m
+MAX_BUTTON_OFFSET = 0.1  # m: largest half-width of button_pos_range
+
+# task part of the observation, after the shared part (impedance_gym.observations.OBS)
 BUTTON_OBS = {
     "button_rel_pos": slice(39, 42),
     "button_rel_axis": slice(42, 45),
@@ -28,7 +33,7 @@ BUTTON_OBS = {
 }
 
 
-class ButtonPressEnv(InteractionEnv):
+class ButtonPressTask(Task):
     """Push a spring-loaded push button with a Baxter arm under fixed-stiffness impedance control.
 
     ## Description
@@ -62,7 +67,7 @@ class ButtonPressEnv(InteractionEnv):
     | 46 | pressed: 1 once the travel has reached 95 % this episode (``info["pressed"]``), else 0 | flag |
 
     ## Rewards
-    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
+    ``dense`` (default): the shared potential-based form (``impedance_gym.env.InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl``, so the shaping telescopes over an episode and cannot
     be farmed (holding the button down earns nothing; pressing and letting go earns the bonus).
     ``Phi = reach + 2 press`` before the button has been pressed and ``Phi = 5 + 2 (1 - press)`` after,
@@ -90,19 +95,24 @@ class ButtonPressEnv(InteractionEnv):
     ## Arguments
     | kwarg | default | meaning |
     |---|---|---|
-    | ``stiffness`` | 200.0 | button spring, N/m; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``stiffness`` | 200.0 | button spring, N/m (> 0); a float or ``(low, high)`` sampled uniformly per reset |
     | ``damping`` | 0.5 | button damping, N s/m |
-    | ``travel`` | 0.005 | full travel, m (0 < travel <= 0.02) |
-    | ``button_pos_range`` | (0.03, 0.03, 0.0) | half-widths (m) of the uniform offset of the button |
+    | ``travel`` | 0.005 | full travel, m (0.001 <= travel <= 0.02) |
+    | ``button_pos_range`` | (0.03, 0.03, 0.0) | half-widths (m, each <= 0.1) of the uniform offset of the button |
     | ``button_tilt_range`` | 0.0 | max tilt (rad, <= 0.5) of the button axis from vertical |
     {common argument rows}
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
+      ``stiffness`` must be > 0, ``travel`` >= 1 mm, ``button_pos_range`` <= 0.1 m; booleans and strings are
+      refused as numbers.)
     """
 
     scene_file = "button_press.xml"
-    task_obs_size = 8
+    task_box = TASK_BOX
+    observation_size = 8
+    tracked_joints = ("button_slide",)  # running max of the travel
+    progress = ProgressMetric("button_travel", "button travel", "mm", 1e3, episode_key="button_max_travel")
 
     def __init__(
         self,
@@ -111,21 +121,26 @@ class ButtonPressEnv(InteractionEnv):
         travel: float = 0.005,
         button_pos_range: tuple[float, float, float] = (0.03, 0.03, 0.0),
         button_tilt_range: float = 0.0,
-        **kwargs: Any,
     ) -> None:
-        self.stiffness_range = check_range("stiffness", stiffness)
+        self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.button_damping = check_nonnegative("damping", damping)
-        self.travel = check_nonnegative("travel", travel, positive=True, upper=0.02)
-        self.button_pos_range = check_vector("button_pos_range", button_pos_range, 3)
+        self.travel = check_nonnegative("travel", travel, positive=True, upper=MAX_TRAVEL)
+        if self.travel < MIN_TRAVEL:
+            raise ValueError(f"travel must be in [{MIN_TRAVEL}, {MAX_TRAVEL}] m, got {travel!r}")
+        self.button_pos_range = check_vector("button_pos_range", button_pos_range, 3, upper=MAX_BUTTON_OFFSET)
         self.button_tilt_range = check_nonnegative("button_tilt_range", button_tilt_range, upper=0.5)
-        super().__init__(**kwargs)
-        m = self.model
-        self._joint, self._qadr, self._dof = self.joint_addresses("button_slide")
-        self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button_base")
-        self._cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "button")
-        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the travel
-        self.env_stiffness = self.stiffness_range[0]
+        self.spring = SpringJoint("button_slide", self.stiffness_range, self.button_damping, (0.0, self.travel))
         self._place_button(BUTTON_NOMINAL_POS.copy(), np.array([0.0, 0.0, -1.0]))
+
+    def bind(self, sim) -> None:
+        super().bind(sim)
+        self.spring.bind(sim)
+        self._base = self.body_id("button_base")
+        self._cap = self.body_id("button")
+
+    @property
+    def env_stiffness(self) -> float:
+        return self.spring.stiffness
 
     # -- geometry the policy may know -------------------------------------------------------------
     def _place_button(self, pos: np.ndarray, axis: np.ndarray) -> None:
@@ -136,27 +151,15 @@ class ButtonPressEnv(InteractionEnv):
 
     @property
     def button_travel(self) -> float:
-        return float(self.data.qpos[self._qadr])
+        return self.spring.position(self.sim.data)
 
-    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return TASK_BOX
-
-    def pressing_rotation(self) -> np.ndarray:
+    def pressing_rotation(self, ready_rotation: np.ndarray) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the button axis."""
-        z_ready = self.ready_rotation[:, 2]
-        axis = np.cross(z_ready, self.button_axis)
-        angle = float(np.arctan2(np.linalg.norm(axis), z_ready @ self.button_axis))
-        if angle < 1e-12:
-            return self.ready_rotation.copy()
-        return se3.so3_exp(axis / np.linalg.norm(axis) * angle) @ self.ready_rotation
+        return se3.aligned_rotation(ready_rotation, self.button_axis)
 
     # -- task hooks -------------------------------------------------------------------------------
-    def task_reset(self) -> dict[str, Any]:
-        m, rng = self.model, self.np_random
-        self.env_stiffness = self.sample(self.stiffness_range)
-        m.jnt_stiffness[self._joint] = self.env_stiffness
-        m.dof_damping[self._dof] = self.button_damping
-        m.jnt_range[self._joint] = (0.0, self.travel)
+    def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
+        self.spring.initialize(m, rng)
         m.body_pos[self._cap] = (0.0, 0.0, self.travel + CAP_PROTRUSION - 0.004)
         pos = BUTTON_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.button_pos_range
         tilt = rng.uniform(0.0, self.button_tilt_range) if self.button_tilt_range else 0.0
@@ -170,14 +173,23 @@ class ButtonPressEnv(InteractionEnv):
     @property
     def max_travel(self) -> float:
         """The largest travel seen at any physics step of the episode."""
-        return float(self.qpos_max[0])
+        return self.tracked_max(0)
 
     @property
     def pressed(self) -> bool:
         return self.max_travel >= PRESSED_FRACTION * self.travel
 
-    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
-        obs = np.zeros(self.task_obs_size)
+    def progress_target(self) -> float:
+        return self.travel
+
+    def figure_series(self, trace: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Hand and goal along the button axis: + away from the button, 0 the cap top at rest, -travel the end."""
+        return {"axis_hand": -(trace["hand_pos"] - self.button_top) @ self.button_axis,
+                "axis_goal": -(trace["goal_pos"] - self.button_top) @ self.button_axis,
+                "axis_limit": np.float64(self.travel)}  # fmt: skip
+
+    def observation(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.observation_size)
         obs[:3] = hand_rot.T @ (self.button_top - hand_pos)
         obs[3:6] = hand_rot.T @ self.button_axis
         obs[6] = self.button_travel
@@ -189,10 +201,9 @@ class ButtonPressEnv(InteractionEnv):
         press = min(max(self.button_travel / self.travel, 0.0), 1.0)
         if self.pressed:
             return 5.0 + 2.0 * (1.0 - press)
-        tip = self.data.site_xpos[self.arm.ee_site]
-        return tolerance(math.dist(tip, self.button_top), (0.0, 0.003), 0.2) + 2.0 * press
+        return tolerance(math.dist(self.tip, self.button_top), (0.0, 0.003), 0.2) + 2.0 * press
 
-    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
+    def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         travel = self.button_travel
         success = self.pressed and travel <= RELEASED_FRACTION * self.travel
 
@@ -206,3 +217,11 @@ class ButtonPressEnv(InteractionEnv):
             "button_axis": self.button_axis.copy(),
         }
         return {}, info
+
+
+ButtonPressEnv = register_task(
+    ButtonPressTask, env_id="ButtonPress-v0", max_episode_steps=300, policies="impedance_gym.policies.button",
+    experiments=(Experiment("button", "ButtonPress-v0", "5.2.1", (200.0, 400.0), "N/m", "button_press_demo.png",
+                            kwargs={"button_pos_range": (0.0, 0.0, 0.0)},
+                            phases={2: "press starts", 3: "retract starts"}),),
+)  # fmt: skip

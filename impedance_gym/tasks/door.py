@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
+from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task
+from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 # nominal door pose (the hinge frame, body "door" in assets/door_open.xml): on the hinge axis at knob height
 DOOR_NOMINAL_POS = np.array([0.155, 0.445, 0.9])
@@ -19,7 +21,7 @@ KNOB_RADIUS = 0.7  # m from the hinge axis to the grasp site (thesis §5.2.3)
 HINGE_RANGE = (0.0, 1.2)  # rad: the door swings 0 (closed) ... 1.2 (stop)
 TASK_BOX = (np.array([0.25, -0.40, 0.65]), np.array([0.90, 0.30, 1.15]))  # goal positions, world (m)
 
-# task part of the observation, after the shared part (impedance_gym.env.OBS)
+# task part of the observation, after the shared part (impedance_gym.observations.OBS)
 DOOR_OBS = {
     "knob_rel_pos": slice(39, 42),
     "knob_rel_axis": slice(42, 45),
@@ -35,7 +37,7 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
-class DoorOpenEnv(InteractionEnv):
+class DoorOpenTask(Task):
     """Pull a spring-loaded door open with a Baxter arm under fixed-stiffness impedance control.
 
     ## Description
@@ -47,7 +49,7 @@ class DoorOpenEnv(InteractionEnv):
     all six axes (:mod:`impedance_gym.controller`); the policy moves the desired pose x_d and commands the
     idealised grasp (a weld between the hand and the door that engages at the current relative pose when
     the probe tip is within 1 cm of the knob's grasp site and the hand z axis within 0.25 rad of the site's z
-    axis, see :class:`impedance_gym.env.InteractionEnv`). The hinge stiffness is hidden from the observation
+    axis, see :class:`impedance_gym.simulation.WeldGrasp`). The hinge stiffness is hidden from the observation
     and reported in ``info["env_stiffness"]``.
 
     Nominal geometry (world, m): hinge axis the vertical line through (0.155, 0.445), knob grasp site at
@@ -81,7 +83,7 @@ class DoorOpenEnv(InteractionEnv):
     | 53 | grasped flag (1 = the weld is engaged) | - |
 
     ## Rewards
-    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
+    ``dense`` (default): the shared potential-based form (``impedance_gym.env.InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl - arc`` with ``Phi = reach`` before the grasp
     (``tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 2 open`` while grasped
     (``open`` = door angle / target angle, clipped to [0, 1]); ``ctrl = 0.1 min(1, max(0, max_torque_ratio -
@@ -112,7 +114,7 @@ class DoorOpenEnv(InteractionEnv):
     ## Arguments
     | kwarg | default | meaning |
     |---|---|---|
-    | ``stiffness`` | 10.0 | hinge spring, N m/rad; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``stiffness`` | 10.0 | hinge spring, N m/rad (> 0); a float or ``(low, high)`` sampled uniformly per reset |
     | ``hinge_damping`` | 0.5 | hinge damping, N m s/rad |
     | ``friction`` | 0.0 | hinge friction loss, N m |
     | ``target_angle`` | 0.5236 | success angle, rad (30 degrees; 0 < target <= 1.0) |
@@ -121,13 +123,17 @@ class DoorOpenEnv(InteractionEnv):
     {common argument rows}
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
+      ``stiffness`` must be > 0; booleans and strings are refused as numbers.)
     """
 
     scene_file = "door_open.xml"
-    task_obs_size = 15
-    grasp_body = "door_knob"
-    grasp_site = "knob"
+    task_box = TASK_BOX
+    observation_size = 15
+    grasp = GraspSpec("door_knob", "knob")
+    tracked_joints = ("door_hinge",)  # running max of the door angle
+    progress = ProgressMetric("door_angle", "door angle", "deg", math.degrees(1.0), angle=True)
+    track_abs_max = ("hinge_torque",)
 
     def __init__(
         self,
@@ -137,25 +143,30 @@ class DoorOpenEnv(InteractionEnv):
         target_angle: float = math.radians(30.0),
         door_pos_range: tuple[float, float, float] = (0.02, 0.02, 0.0),
         door_yaw_range: float = 0.0,
-        **kwargs: Any,
     ) -> None:
-        self.stiffness_range = check_range("stiffness", stiffness)
+        self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
         self.friction = check_nonnegative("friction", friction)
         self.target_angle = check_nonnegative("target_angle", target_angle, positive=True, upper=1.0)
         self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
         self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
-        super().__init__(**kwargs)
-        m = self.model
-        self._joint, self._qadr, self._dof = self.joint_addresses("door_hinge")
-        self._door = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door")
-        self._frame = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door_frame")
-        self._knob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "knob")
-        self._knob_local = m.body_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "door_knob")].copy()
-        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the door angle
-        self.env_stiffness = self.stiffness_range[0]
+        self.spring = SpringJoint("door_hinge", self.stiffness_range, self.hinge_damping, HINGE_RANGE,
+                                  frictionloss=self.friction, spring_ref=0.0)  # fmt: skip
         self.arc_deviation_max = 0.0
+
+    def bind(self, sim) -> None:
+        super().bind(sim)
+        self.spring.bind(sim)
+        m = sim.model
+        self._door = self.body_id("door")
+        self._frame = self.body_id("door_frame")
+        self._knob = self.site_id("knob")
+        self._knob_local = m.body_pos[self.body_id("door_knob")].copy()
         self._place_door(DOOR_NOMINAL_POS.copy(), DOOR_NOMINAL_YAW)
+
+    @property
+    def env_stiffness(self) -> float:
+        return self.spring.stiffness
 
     # -- geometry the policy may know -------------------------------------------------------------
     def _place_door(self, pos: np.ndarray, yaw: float) -> None:
@@ -167,28 +178,27 @@ class DoorOpenEnv(InteractionEnv):
 
     @property
     def door_angle(self) -> float:
-        return float(self.data.qpos[self._qadr])
+        return self.spring.position(self.sim.data)
 
     @property
     def max_door_angle(self) -> float:
         """The largest door angle seen at any physics step of the episode."""
-        return float(self.qpos_max[0])
+        return self.tracked_max(0)
 
     @property
     def hinge_torque(self) -> float:
         """Spring + damper torque of the hinge, N m, positive when it resists opening."""
-        d = self.data
-        return -float(d.qfrc_spring[self._dof] + d.qfrc_damper[self._dof])
+        return self.spring.passive_torque(self.sim.data)
 
     @property
     def knob_pos(self) -> np.ndarray:
-        return self.data.site_xpos[self._knob].copy()
+        return self.sim.data.site_xpos[self._knob].copy()
 
     def knob_pose(self, angle: float | None = None) -> np.ndarray:
         """The knob grasp frame (4x4, world) at door ``angle`` (default: the current angle)."""
         a = self.door_angle if angle is None else float(angle)
         r_open = se3.so3_exp(self.hinge_axis * a)
-        rot = r_open @ self.door_rotation @ se3.quat_to_matrix(self.model.site_quat[self._knob])
+        rot = r_open @ self.door_rotation @ se3.quat_to_matrix(self.sim.model.site_quat[self._knob])
         return se3.make_transform(rot, self.hinge_pos + r_open @ (self.knob_closed - self.hinge_pos))
 
     def arc_deviation_of(self, point: np.ndarray) -> float:
@@ -200,20 +210,14 @@ class DoorOpenEnv(InteractionEnv):
 
     @property
     def arc_deviation(self) -> float:
-        return self.arc_deviation_of(self.data.site_xpos[self.arm.ee_site])
+        return self.arc_deviation_of(self.tip)
 
-    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return TASK_BOX
+    def progress_target(self) -> float:
+        return self.target_angle
 
     # -- task hooks -------------------------------------------------------------------------------
-    def task_reset(self) -> dict[str, Any]:
-        m, rng = self.model, self.np_random
-        self.env_stiffness = self.sample(self.stiffness_range)
-        m.jnt_stiffness[self._joint] = self.env_stiffness
-        m.qpos_spring[self._qadr] = 0.0
-        m.dof_damping[self._dof] = self.hinge_damping
-        m.dof_frictionloss[self._dof] = self.friction
-        m.jnt_range[self._joint] = HINGE_RANGE
+    def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
+        self.spring.initialize(m, rng)
         pos = DOOR_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.door_pos_range
         yaw = DOOR_NOMINAL_YAW + (rng.uniform(-1.0, 1.0) * self.door_yaw_range if self.door_yaw_range else 0.0)
         for body in (self._door, self._frame):
@@ -227,11 +231,12 @@ class DoorOpenEnv(InteractionEnv):
         return {"hinge_pos": self.hinge_pos.copy(), "hinge_axis": self.hinge_axis.copy(),
                 "knob_pos": self.knob_pos, "target_angle": self.target_angle}
 
-    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
-        obs = np.zeros(self.task_obs_size)
-        knob = self.data.site_xpos[self._knob]
+    def observation(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.observation_size)
+        d = self.sim.data
+        knob = d.site_xpos[self._knob]
         obs[0:3] = hand_rot.T @ (knob - hand_pos)
-        obs[3:6] = hand_rot.T @ self.data.site_xmat[self._knob][2::3]
+        obs[3:6] = hand_rot.T @ d.site_xmat[self._knob][2::3]
         obs[6:9] = hand_rot.T @ (self.hinge_pos - hand_pos)
         obs[9:12] = hand_rot.T @ self.hinge_axis
         obs[12] = self.door_angle
@@ -243,10 +248,9 @@ class DoorOpenEnv(InteractionEnv):
         """Phi = reach before the grasp; 2 + 2 open while grasped (open = angle / target angle)."""
         if self.grasped:
             return 2.0 + 2.0 * min(max(self.door_angle / self.target_angle, 0.0), 1.0)
-        tip = self.data.site_xpos[self.arm.ee_site]
-        return tolerance(math.dist(tip, self.data.site_xpos[self._knob]), (0.0, 0.005), 0.2)
+        return tolerance(math.dist(self.tip, self.sim.data.site_xpos[self._knob]), (0.0, 0.005), 0.2)
 
-    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
+    def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.door_angle
         success = self.grasped and angle >= self.target_angle
         deviation = self.arc_deviation
@@ -264,3 +268,11 @@ class DoorOpenEnv(InteractionEnv):
             **self._geometry_info(),
         }
         return penalties, info
+
+
+DoorOpenEnv = register_task(
+    DoorOpenTask, env_id="DoorOpen-v0", max_episode_steps=500, policies="impedance_gym.policies.door",
+    experiments=(Experiment("door", "DoorOpen-v0", "5.2.3", (10.0,), "N m/rad", "door_open_demo.png",
+                            kwargs={"door_pos_range": (0.0, 0.0, 0.0)},
+                            phases={2: "grasp approach", 3: "opening starts (grasped)"}),),
+)  # fmt: skip

@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.env import InteractionEnv, check_nonnegative, check_range, check_vector
+from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
+from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task
+from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 KNOB_NOMINAL_POS = np.array([0.60, 0.25, 0.90])  # world position of the knob centre
 KNOB_NOMINAL_AXIS = np.array([0.0, 1.0, 0.0])  # knob axis, into the panel (thesis: parallel to world y)
@@ -20,7 +22,7 @@ TURNED_FRACTION = 0.95  # success: knob angle >= 95 % of its range while grasped
 MAX_KNOB_YAW = 0.5  # rad: largest allowed knob_yaw_range
 MAX_KNOB_ANGLE = 2.5  # rad: largest allowed max_angle
 
-# task part of the observation, after the shared part (impedance_gym.env.OBS)
+# task part of the observation, after the shared part (impedance_gym.observations.OBS)
 KNOB_OBS = {
     "grasp_rel_pos": slice(39, 42),
     "knob_rel_pos": slice(42, 45),
@@ -36,7 +38,7 @@ def _base_quat(axis_yaw: float) -> np.ndarray:
     return se3.quat_mul(se3.quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), axis_yaw), tilt)
 
 
-class KnobTurnEnv(InteractionEnv):
+class KnobTurnTask(Task):
     """Grasp and turn a spring-loaded spherical door knob with a Baxter arm under fixed-stiffness impedance control.
 
     ## Description
@@ -58,7 +60,7 @@ class KnobTurnEnv(InteractionEnv):
     turned to success by this arm (the ``moving-goal`` script succeeds up to 10.5 N m/rad, where it keeps
     3 % torque margin).
 
-    Grasping is idealised (shared with the other grasping tasks, see ``InteractionEnv.grasp_body``): the
+    Grasping is idealised (shared with the other grasping tasks, see ``impedance_gym.simulation.WeldGrasp``): the
     scene holds an inactive weld equality ``grasp`` between the hand and the knob's grip body
     ``knob_grip``. With the grasp command (the last action element) > 0 the weld engages, at the current
     relative pose, as soon as the probe tip (site ``ee``) is within 1 cm of the grasp site ``knob_grasp``
@@ -101,7 +103,7 @@ class KnobTurnEnv(InteractionEnv):
     | 49 | grasped (weld on) | 0 or 1 |
 
     ## Rewards
-    ``dense`` (default): the shared potential-based form (``InteractionEnv._dense_reward``),
+    ``dense`` (default): the shared potential-based form (``impedance_gym.env.InteractionEnv._dense_reward``),
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl`` with ``Phi = reach`` before the grasp
     (``tolerance(|tip - grasp point|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 4 turn`` while grasped
     (``turn`` = knob angle / range); ``ctrl = 0.1 min(1, max(0, max_torque_ratio - 0.9))``. The terms are in
@@ -127,7 +129,7 @@ class KnobTurnEnv(InteractionEnv):
     ## Arguments
     | kwarg | default | meaning |
     |---|---|---|
-    | ``stiffness`` | 10.0 | torsional spring, N m/rad; a float or ``(low, high)`` sampled uniformly per reset |
+    | ``stiffness`` | 10.0 | torsional spring, N m/rad (> 0); a float or ``(low, high)`` sampled uniformly per reset |
     | ``damping`` | 0.05 | knob damping, N m s/rad |
     | ``max_angle`` | 1.4 | rotation range (end stop), rad (0 < max_angle <= 2.5) |
     | ``knob_pos_range`` | (0.03, 0.02, 0.03) | half-widths (m) of the uniform offset of the knob centre |
@@ -135,13 +137,16 @@ class KnobTurnEnv(InteractionEnv):
     {common argument rows}
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
+      ``stiffness`` must be > 0; booleans and strings are refused as numbers.)
     """
 
     scene_file = "knob_turn.xml"
-    task_obs_size = 11
-    grasp_body = "knob_grip"
-    grasp_site = "knob_grasp"
+    task_box = TASK_BOX
+    observation_size = 11
+    grasp = GraspSpec("knob_grip", "knob_grasp")
+    tracked_joints = ("knob_hinge",)  # running max of the knob angle
+    progress = ProgressMetric("knob_angle", "knob angle", "deg", math.degrees(1.0), angle=True)
 
     def __init__(
         self,
@@ -150,20 +155,23 @@ class KnobTurnEnv(InteractionEnv):
         max_angle: float = 1.4,
         knob_pos_range: tuple[float, float, float] = (0.03, 0.02, 0.03),
         knob_yaw_range: float = 0.0,
-        **kwargs: Any,
     ) -> None:
-        self.stiffness_range = check_range("stiffness", stiffness)
+        self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.knob_damping = check_nonnegative("damping", damping)
         self.max_angle = check_nonnegative("max_angle", max_angle, positive=True, upper=MAX_KNOB_ANGLE)
         self.knob_pos_range = check_vector("knob_pos_range", knob_pos_range, 3, upper=0.1)
         self.knob_yaw_range = check_nonnegative("knob_yaw_range", knob_yaw_range, upper=MAX_KNOB_YAW)
-        super().__init__(**kwargs)
-        m = self.model
-        self._joint, self._qadr, self._dof = self.joint_addresses("knob_hinge")
-        self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "knob_base")
-        self.tracked_qpos = np.array([self._qadr], dtype=np.int64)  # running max of the knob angle
-        self.env_stiffness = self.stiffness_range[0]
+        self.spring = SpringJoint("knob_hinge", self.stiffness_range, self.knob_damping, (0.0, self.max_angle))
         self._place_knob(KNOB_NOMINAL_POS.copy(), KNOB_NOMINAL_AXIS.copy())
+
+    def bind(self, sim) -> None:
+        super().bind(sim)
+        self.spring.bind(sim)
+        self._base = self.body_id("knob_base")
+
+    @property
+    def env_stiffness(self) -> float:
+        return self.spring.stiffness
 
     # -- geometry the policy may know -------------------------------------------------------------
     def _place_knob(self, centre: np.ndarray, axis: np.ndarray) -> None:
@@ -173,30 +181,23 @@ class KnobTurnEnv(InteractionEnv):
 
     @property
     def knob_angle(self) -> float:
-        return float(self.data.qpos[self._qadr])
+        return self.spring.position(self.sim.data)
 
     @property
     def max_knob_angle(self) -> float:
         """The largest knob angle seen at any physics step of the episode."""
-        return float(self.qpos_max[0])
+        return self.tracked_max(0)
 
-    def task_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return TASK_BOX
-
-    def grasping_rotation(self) -> np.ndarray:
+    def grasping_rotation(self, ready_rotation: np.ndarray) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the knob axis."""
-        z_ready = self.ready_rotation[:, 2]
-        axis = np.cross(z_ready, self.knob_axis)
-        angle = float(np.arctan2(np.linalg.norm(axis), z_ready @ self.knob_axis))
-        return se3.so3_exp(axis / np.linalg.norm(axis) * angle) @ self.ready_rotation
+        return se3.aligned_rotation(ready_rotation, self.knob_axis)
+
+    def progress_target(self) -> float:
+        return TURNED_FRACTION * self.max_angle
 
     # -- task hooks -------------------------------------------------------------------------------
-    def task_reset(self) -> dict[str, Any]:
-        m, rng = self.model, self.np_random
-        self.env_stiffness = self.sample(self.stiffness_range)
-        m.jnt_stiffness[self._joint] = self.env_stiffness
-        m.dof_damping[self._dof] = self.knob_damping
-        m.jnt_range[self._joint] = (0.0, self.max_angle)
+    def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
+        self.spring.initialize(m, rng)
         centre = KNOB_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.knob_pos_range
         yaw = float(rng.uniform(-self.knob_yaw_range, self.knob_yaw_range)) if self.knob_yaw_range else 0.0
         quat = _base_quat(yaw)
@@ -205,8 +206,8 @@ class KnobTurnEnv(InteractionEnv):
         self._place_knob(centre, se3.quat_to_matrix(quat)[:, 2])
         return {"env_stiffness": self.env_stiffness}
 
-    def task_observation_from(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
-        obs = np.zeros(self.task_obs_size)
+    def observation(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        obs = np.zeros(self.observation_size)
         obs[0:3] = hand_rot.T @ (self.grasp_point - hand_pos)
         obs[3:6] = hand_rot.T @ (self.knob_centre - hand_pos)
         obs[6:9] = hand_rot.T @ self.knob_axis
@@ -218,10 +219,9 @@ class KnobTurnEnv(InteractionEnv):
         """Phi = reach + grasped + 4 turn (turn = angle / range while grasped)."""
         if self.grasped:
             return 2.0 + 4.0 * min(max(self.knob_angle / self.max_angle, 0.0), 1.0)
-        tip = self.data.site_xpos[self.arm.ee_site]
-        return tolerance(math.dist(tip, self.grasp_point), (0.0, 0.005), 0.2)
+        return tolerance(math.dist(self.tip, self.grasp_point), (0.0, 0.005), 0.2)
 
-    def task_evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
+    def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.knob_angle
         success = self.grasped and angle >= TURNED_FRACTION * self.max_angle
         info = {
@@ -233,3 +233,11 @@ class KnobTurnEnv(InteractionEnv):
             "knob_axis": self.knob_axis.copy(),
         }
         return {}, info
+
+
+KnobTurnEnv = register_task(
+    KnobTurnTask, env_id="KnobTurn-v0", max_episode_steps=400, policies="impedance_gym.policies.knob",
+    experiments=(Experiment("knob", "KnobTurn-v0", "5.2.2", (10.0,), "N m/rad", "knob_turn_demo.png",
+                            kwargs={"knob_pos_range": (0.0, 0.0, 0.0)},
+                            phases={2: "turn starts (grasped)", 3: "pull back starts"}),),
+)  # fmt: skip

@@ -1,10 +1,10 @@
-"""Lean scalar rotation math for the hot paths, compiled by numba when it is installed.
+"""The compiled scalar twin of :mod:`impedance_gym.se3`: the few rotation operations the hot path needs.
 
 :mod:`impedance_gym.se3` is the readable, validated reference; these functions do the few operations the
 per-step code needs with plain scalar arithmetic, so numba compiles them (and the kernels that call them:
 the goal update and observation in :mod:`impedance_gym.stepmath`, the impedance law in
 :mod:`impedance_gym.controller`). Without numba they run as ordinary Python. Quaternions are (w, x, y, z)
-with w >= 0 where a sign is chosen; matrices are row-major 9-vectors. ``tests/test_rotations.py`` checks
+with w >= 0 where a sign is chosen; matrices are row-major 9-vectors. ``tests/test_se3_scalar.py`` checks
 them against se3.
 """
 
@@ -18,7 +18,7 @@ from impedance_gym.jit import njit
 
 
 @njit(cache=True)
-def mat_to_quat(m: np.ndarray) -> np.ndarray:
+def quat_from_mat9(m: np.ndarray) -> np.ndarray:
     """Shepperd's method on a row-major 3x3 (9,) rotation; returns w >= 0."""
     tr = m[0] + m[4] + m[8]
     q = np.empty(4)
@@ -52,7 +52,7 @@ def mat_to_quat(m: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def quat_to_mat(q: np.ndarray, out: np.ndarray) -> np.ndarray:
+def mat9_from_quat(q: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Row-major rotation matrix of a unit quaternion, written into ``out`` (9,)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     out[0] = 1.0 - 2.0 * (y * y + z * z)

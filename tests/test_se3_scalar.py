@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from impedance_gym import rotations as rot
 from impedance_gym import se3
+from impedance_gym import se3_scalar as rot
 
 vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 
@@ -15,13 +15,13 @@ vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 def test_helpers_match_se3(a, b):
     for v in (a, b):
         r = se3.so3_exp(v)
-        q = rot.mat_to_quat(r.reshape(9))
+        q = rot.quat_from_mat9(r.reshape(9))
         np.testing.assert_allclose(q, se3.quat_from_matrix(r), atol=1e-10)
-        np.testing.assert_allclose(rot.quat_to_mat(q, np.empty(9)).reshape(3, 3), r, atol=1e-10)
+        np.testing.assert_allclose(rot.mat9_from_quat(q, np.empty(9)).reshape(3, 3), r, atol=1e-10)
         if np.linalg.norm(v) < np.pi - 1e-6:
             np.testing.assert_allclose(rot.quat_to_rotvec(q), se3.so3_log(r), atol=1e-8)
             np.testing.assert_allclose(rot.quat_to_rotvec(-q), se3.so3_log(r), atol=1e-8)
-        np.testing.assert_allclose(rot.quat_to_mat(rot.rotvec_to_quat(v), np.empty(9)).reshape(3, 3), r, atol=1e-10)
+        np.testing.assert_allclose(rot.mat9_from_quat(rot.rotvec_to_quat(v), np.empty(9)).reshape(3, 3), r, atol=1e-10)
     qa, qb = rot.rotvec_to_quat(a), rot.rotvec_to_quat(b)
     np.testing.assert_allclose(rot.quat_mul(qa, qb), se3.quat_mul(qa, qb), atol=1e-12)
     np.testing.assert_allclose(rot.quat_conj(qa), se3.quat_conj(qa), atol=0)
