@@ -15,17 +15,17 @@ it no longer loads ``gymnasium.envs`` entry-point plugins, and the only remainin
 
 from __future__ import annotations
 
-import os
-
 __version__ = "0.1.0"
 
-# Headless machines have no X display: default MuJoCo's offscreen rendering to EGL (Mesa works on CPU).
-# This must happen before mujoco is first imported; an explicit MUJOCO_GL always wins.
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"
+# Headless Linux machines have no X display: default MuJoCo's offscreen rendering to EGL (Mesa works on
+# the CPU). Nothing is set on macOS or Windows, where MuJoCo rejects "egl". This must happen before mujoco
+# is first imported; an explicit MUJOCO_GL always wins.
+from impedance_gym.gl import default_mujoco_gl
 
-from impedance_gym.registration import ENV_IDS, register_envs
+default_mujoco_gl()
+
+from impedance_gym.registration import ENV_IDS, register_envs  # noqa: E402
 
 register_envs()
 
-__all__ = ["ENV_IDS", "__version__", "register_envs"]
+__all__ = ["ENV_IDS", "__version__", "default_mujoco_gl", "register_envs"]

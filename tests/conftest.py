@@ -1,5 +1,5 @@
-import os
+# Offscreen rendering on a headless Linux machine: MUJOCO_GL must be chosen before mujoco is imported
+# anywhere. The package's own rule (impedance_gym.gl: egl on headless Linux, nothing elsewhere), not a copy.
+from impedance_gym.gl import default_mujoco_gl
 
-# Offscreen rendering on a headless machine: must be set before mujoco is imported anywhere.
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"
+default_mujoco_gl()
