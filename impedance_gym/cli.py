@@ -282,6 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="impedance-gym",
         description="Interaction tasks for a Baxter arm under fixed-stiffness impedance control with a moving goal.",
     )
+    from impedance_gym import __version__
+
+    parser.add_argument("--version", action="version", version=f"impedance-gym {__version__}",
+                        help="print the package version and exit (as the 'version' command does)")  # fmt: skip
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     ev = sub.add_parser("evaluate", help="run a scripted policy for N episodes and summarise",

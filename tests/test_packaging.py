@@ -60,3 +60,14 @@ def test_installed_wheel_runs_from_another_directory(wheel, tmp_path):
     run = subprocess.run([str(python), "-I", "-c", code], capture_output=True, text=True, cwd=work, timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip().endswith("ok")
+
+
+@pytest.mark.parametrize("args", [["--version"], ["version"]])
+def test_version_flag_and_command(args):
+    """``impedance-gym --version`` (argparse's flag, exit 0) and the ``version`` subcommand print the same line."""
+    from impedance_gym import __version__
+
+    proc = subprocess.run([sys.executable, "-m", "impedance_gym.cli", *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"impedance-gym {__version__}"
