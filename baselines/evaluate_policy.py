@@ -8,6 +8,10 @@ task progress — max button travel / full travel, max knob or door angle / targ
 
     python baselines/evaluate_policy.py --model runs/button_ppo/best_model.zip --env ButtonPress-v0 \\
         --stiffness-values 50,100,200,400,800,1600 --episodes 20 --out baselines/results/eval.csv
+
+The model's VecNormalize observation statistics are read from its own folder only (``vecnormalize.pkl``, or a
+checkpoint's ``<prefix>_vecnormalize_<N>_steps.pkl`` beside ``<prefix>_<N>_steps.zip``), or from an explicit
+``--vecnormalize PATH``; never from another folder.
 """
 
 from __future__ import annotations
@@ -15,11 +19,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
 
 SCRIPTED = ("moving-goal", "stationary-goal")
+VECNORMALIZE_FILE = "vecnormalize.pkl"  # as train_ppo.py saves it beside best_model.zip / final_model.zip
+TRUST_WARNING = ("Security: a model .zip (PPO.load unpickles part of it) and a .pkl statistics file are Python "
+                 "pickles, and loading one executes code chosen by whoever wrote it. Load only files from a "
+                 "trusted source, such as your own training runs.")
 COLUMNS = ("policy", "stiffness", "episodes", "success_rate", "mean_peak_force", "max_peak_force",
            "max_torque_ratio", "mean_time_to_success", "unstable_episodes", "mean_return", "mean_progress",
            "grasp_rate")
@@ -30,8 +39,13 @@ PROGRESS = {"ButtonPress-v0": ("button_max_travel", "travel"), "KnobTurn-v0": ("
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", default=None, help="a saved SB3 PPO model (.zip); omit to evaluate only scripted")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=TRUST_WARNING)
+    p.add_argument("--model", default=None, help="a saved SB3 PPO model (.zip; executes code when loaded: trusted "
+                                                  "files only); omit to evaluate only scripted policies")
+    p.add_argument("--vecnormalize", default=None, metavar="PATH",
+                   help="VecNormalize statistics (.pkl, executes code when loaded: trusted files only) to normalise "
+                        "the model's observations with (default: the model's own folder's vecnormalize.pkl, or a "
+                        "checkpoint's own statistics beside it; no other folder is searched)")
     p.add_argument("--env", default=None, help="environment id (default: the model's run_config.json, else "
                                                 "ButtonPress-v0)")
     p.add_argument("--action-mode", default=None, help="default: the model's run_config.json, else goal_delta")
@@ -55,17 +69,42 @@ def model_run_config(model: str | None) -> dict[str, Any]:
     return {}
 
 
-def observation_normalizer(model: str):
-    """The VecNormalize observation transform saved with a model (``vecnormalize.pkl`` beside it), else identity."""
+def vecnormalize_file(model: str, explicit: str | None = None) -> Path | None:
+    """The statistics file for ``model``: ``explicit`` if given, else one in the model's own folder, else None.
+
+    Only the model's folder is searched (never its parent: a pickle there may belong to someone else): a
+    checkpoint ``<prefix>_<N>_steps.zip`` takes its own ``<prefix>_vecnormalize_<N>_steps.pkl``, any other
+    model the folder's ``vecnormalize.pkl``.
+    """
+    if explicit is not None:
+        path = Path(explicit)
+        if not path.is_file():
+            raise SystemExit(f"--vecnormalize: no such file: {explicit}")
+        return path
+    model_path = Path(model)
+    folder = model_path.parent
+    match = re.fullmatch(r"(.+)_(\d+)_steps", model_path.stem)
+    if match:  # CheckpointCallback(save_vecnormalize=True) naming
+        own = folder / f"{match.group(1)}_vecnormalize_{match.group(2)}_steps.pkl"
+        if own.is_file():
+            return own
+    file = folder / VECNORMALIZE_FILE
+    return file if file.is_file() else None
+
+
+def observation_normalizer(model: str, vecnormalize: str | None = None):
+    """The VecNormalize observation transform saved with a model (see ``vecnormalize_file``), else identity.
+
+    Unpickling the file executes code from it: trusted files only (``TRUST_WARNING``).
+    """
     import pickle
 
-    for folder in (Path(model).parent, Path(model).parent.parent):
-        file = folder / "vecnormalize.pkl"
-        if file.is_file():
-            with open(file, "rb") as fh:
-                stats = pickle.load(fh)  # a VecNormalize without its venv (SB3 drops it when pickling)
-            return stats.normalize_obs  # SB3's own transform (identity when norm_obs is off)
-    return lambda obs: obs
+    file = vecnormalize_file(model, vecnormalize)
+    if file is None:
+        return lambda obs: obs
+    with open(file, "rb") as fh:
+        stats = pickle.load(fh)  # a VecNormalize without its venv (SB3 drops it when pickling)
+    return stats.normalize_obs  # SB3's own transform (identity when norm_obs is off)
 
 
 def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed: int, make_scripted=None):
@@ -127,13 +166,21 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     if args.episodes < 1 or not values:
         raise SystemExit("need --episodes >= 1 and at least one stiffness value")
 
+    if args.vecnormalize and not args.model:
+        raise SystemExit("--vecnormalize needs --model")
     candidates: list[tuple[str, Any, Any]] = []
     if args.model:
         from stable_baselines3 import PPO
 
+        stats_file = vecnormalize_file(args.model, args.vecnormalize)
+        if stats_file is not None:
+            print(f"observation statistics: {stats_file}", file=sys.stderr)
+        elif run.get("normalize"):
+            print(f"warning: the run trained with VecNormalize but no statistics are beside {args.model}; "
+                  "observations go to the model unnormalised (give --vecnormalize PATH)", file=sys.stderr)
         model = PPO.load(args.model, device="cpu")
         deterministic = not args.stochastic
-        normalize_obs = observation_normalizer(args.model)
+        normalize_obs = observation_normalizer(args.model, args.vecnormalize)
 
         def ppo_policy(obs, info):
             return model.predict(normalize_obs(obs), deterministic=deterministic)[0]

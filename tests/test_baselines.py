@@ -64,6 +64,83 @@ def test_cli_help():
         out = subprocess.run([sys.executable, str(BASELINES / script), "--help"], capture_output=True, text=True,
                              timeout=60, check=True)
         assert "--stiffness" in out.stdout
+        if script == "evaluate_policy.py":  # the loading risk is stated where the user picks the files
+            text = " ".join(out.stdout.split())
+            assert "--vecnormalize PATH" in text and "executes code" in text and "trusted source" in text
+
+
+class _Trap:
+    """Unpickling it creates ``path`` (a directory): proof that a pickle was loaded."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __reduce__(self):
+        import os
+
+        return os.mkdir, (str(self.path),)
+
+
+def _saved_stats(path: Path, steps: int):
+    """A VecNormalize with its own observation statistics (``steps`` random steps), saved as train_ppo.py does."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(DummyVecEnv([lambda: gymnasium.make("ButtonPress-v0")]))
+    venv.seed(steps)
+    venv.reset()
+    rng = np.random.default_rng(steps)
+    for _ in range(steps):
+        venv.step(rng.uniform(-1, 1, (1, 6)).astype(np.float32))
+    venv.save(str(path))
+    venv.close()
+    return venv
+
+
+def test_statistics_are_never_read_from_the_models_parent_folder(tmp_path):
+    """A vecnormalize.pkl in the folder above the model is not unpickled (it used to be, silently)."""
+    import pickle
+
+    sentinel = tmp_path / "pickle_was_loaded"
+    (tmp_path / "vecnormalize.pkl").write_bytes(pickle.dumps(_Trap(sentinel)))
+    model = tmp_path / "checkpoints" / "ppo_1000_steps.zip"  # only the path is used: nothing else is loaded
+    model.parent.mkdir()
+    obs = np.arange(47, dtype=np.float32)
+    assert evaluate_policy.vecnormalize_file(str(model)) is None
+    np.testing.assert_array_equal(evaluate_policy.observation_normalizer(str(model))(obs), obs)
+    assert not sentinel.exists()
+    # the trap itself works: loaded explicitly, it fires (so the check above can fail)
+    with pytest.raises(AttributeError):  # what it unpickles to (None) is no VecNormalize
+        evaluate_policy.observation_normalizer(str(model), str(tmp_path / "vecnormalize.pkl"))
+    assert sentinel.is_dir()
+
+
+def test_statistics_from_the_models_own_folder_or_an_explicit_path(tmp_path):
+    obs, _ = gymnasium.make("ButtonPress-v0").reset(seed=3)
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    final_stats = _saved_stats(run / "vecnormalize.pkl", 3)
+    ckpt_stats = _saved_stats(run / "checkpoints" / "ppo_vecnormalize_1000_steps.pkl", 6)
+    elsewhere = _saved_stats(tmp_path / "other.pkl", 9)
+    outputs = [s.normalize_obs(obs) for s in (final_stats, ckpt_stats, elsewhere)]
+    assert not np.allclose(outputs[0], outputs[1]) and not np.allclose(outputs[1], outputs[2])  # tell them apart
+    # beside best_model.zip / final_model.zip: the run's vecnormalize.pkl
+    assert evaluate_policy.vecnormalize_file(str(run / "final_model.zip")) == run / "vecnormalize.pkl"
+    np.testing.assert_array_equal(evaluate_policy.observation_normalizer(str(run / "final_model.zip"))(obs),
+                                  final_stats.normalize_obs(obs))
+    # a checkpoint: its own statistics beside it (not the final ones in the folder above)
+    ckpt = run / "checkpoints" / "ppo_1000_steps.zip"
+    assert evaluate_policy.vecnormalize_file(str(ckpt)) == run / "checkpoints" / "ppo_vecnormalize_1000_steps.pkl"
+    np.testing.assert_array_equal(evaluate_policy.observation_normalizer(str(ckpt))(obs),
+                                  ckpt_stats.normalize_obs(obs))
+    # a checkpoint without its own statistics gets none (the parent's are not used)
+    assert evaluate_policy.vecnormalize_file(str(run / "checkpoints" / "ppo_2000_steps.zip")) is None
+    # --vecnormalize PATH wins
+    explicit = evaluate_policy.observation_normalizer(str(ckpt), str(tmp_path / "other.pkl"))
+    np.testing.assert_array_equal(explicit(obs), elsewhere.normalize_obs(obs))
+    with pytest.raises(SystemExit, match="--vecnormalize: no such file"):
+        evaluate_policy.vecnormalize_file(str(ckpt), str(tmp_path / "missing.pkl"))
+    with pytest.raises(SystemExit, match="--vecnormalize needs --model"):
+        evaluate_policy.main(["--vecnormalize", str(tmp_path / "other.pkl"), "--episodes", "1"])
 
 
 def test_ppo_smoke_train_save_load_evaluate(tmp_path):
