@@ -30,8 +30,10 @@ def wheel(tmp_path_factory) -> Path:
 
 def test_wheel_contains_the_assets(wheel):
     names = zipfile.ZipFile(wheel).namelist()
-    for asset in ("baxter_arm.xml", "button_press.xml"):
+    for asset in ("baxter_arm.xml", "button_press.xml", "knob_turn.xml", "door_open.xml"):
         assert f"impedance_gym/assets/{asset}" in names
+    assert "impedance_gym/py.typed" in names  # PEP 561: type checkers use the package's annotations
+    assert any(name.endswith(".dist-info/licenses/LICENSE") for name in names)
     assert not any(name.startswith("tests/") for name in names)
 
 
