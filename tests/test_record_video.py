@@ -27,7 +27,8 @@ def test_record_video_writes_the_episode(tmp_path):
     import imageio.v2 as imageio
 
     env = gym.make("ButtonPress-v0", render_mode="rgb_array", width=W, height=H, max_episode_steps=STEPS)
-    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda episode: True, name_prefix="button")
+    folder = tmp_path / "videos"
+    env = gym.wrappers.RecordVideo(env, str(folder), episode_trigger=lambda episode: True, name_prefix="button")
     policy = make_policy("moving-goal", env)
     obs, info = env.reset(seed=0)
     steps = 0
@@ -38,8 +39,8 @@ def test_record_video_writes_the_episode(tmp_path):
     assert len(env.recorded_frames) == STEPS + 1  # the reset frame and one per step, held by the wrapper
     env.close()  # writes the recording
     assert truncated and steps == STEPS
-    videos = sorted(tmp_path.glob("button-episode-0.mp4"))
-    assert len(videos) == 1, sorted(p.name for p in tmp_path.iterdir())
+    videos = sorted(folder.glob("button-episode-0.mp4"))
+    assert len(videos) == 1, sorted(p.name for p in folder.iterdir())
     with imageio.get_reader(videos[0]) as reader:
         frames = [np.asarray(frame)[..., :3] for frame in reader]
         fps = reader.get_meta_data()["fps"]
