@@ -30,8 +30,10 @@ def wheel(tmp_path_factory) -> Path:
 
 def test_wheel_contains_the_assets(wheel):
     names = zipfile.ZipFile(wheel).namelist()
-    for asset in ("baxter_arm.xml", "button_press.xml"):
+    for asset in ("baxter_arm.xml", "button_press.xml", "knob_turn.xml", "door_open.xml"):
         assert f"impedance_gym/assets/{asset}" in names
+    assert "impedance_gym/py.typed" in names  # PEP 561: type checkers use the package's annotations
+    assert any(name.endswith(".dist-info/licenses/LICENSE") for name in names)
     assert not any(name.startswith("tests/") for name in names)
 
 
@@ -60,3 +62,14 @@ def test_installed_wheel_runs_from_another_directory(wheel, tmp_path):
     run = subprocess.run([str(python), "-I", "-c", code], capture_output=True, text=True, cwd=work, timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip().endswith("ok")
+
+
+@pytest.mark.parametrize("args", [["--version"], ["version"]])
+def test_version_flag_and_command(args):
+    """``impedance-gym --version`` (argparse's flag, exit 0) and the ``version`` subcommand print the same line."""
+    from impedance_gym import __version__
+
+    proc = subprocess.run([sys.executable, "-m", "impedance_gym.cli", *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"impedance-gym {__version__}"
