@@ -20,6 +20,7 @@ report says so.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,25 @@ def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, pr
     result = run_sweep(env_id, [ParamSpec(name, list(values), log)], out, policies=policies, episodes=episodes,
                        seed=0, workers=workers, env_kwargs=kwargs, progress=progress)
     return result.results, result.summary
+
+
+@dataclass(frozen=True)
+class ReportContext:
+    """What a task's report section (``Experiment.report``) gets: where to write, how many episodes, and
+    the report's sweep runner and table writer (resumable sweeps under ``runs/<name>``)."""
+
+    out: Path
+    runs: Path
+    episodes: int
+    workers: int | None
+    progress: bool
+
+    def sweep(self, env_id: str, param: str, values, name: str, **kwargs):
+        """``(results, summary)`` of a sweep of ``param`` over ``values`` (see :func:`_sweep` for kwargs)."""
+        return _sweep(env_id, param, values, self.runs / name, self.episodes, self.workers, self.progress, **kwargs)
+
+    def table(self, summary, param: str, unit: str, extra: dict[str, tuple[str, str]] | None = None) -> str:
+        return _md_table(summary, param, unit, extra)
 
 
 def _md_table(summary, param: str, unit: str, extra: dict[str, tuple[str, str]] | None = None) -> str:
@@ -283,6 +303,12 @@ def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = N
     add("## Joint-state noise on the door\n")
     add("![joint noise](door_joint_noise.png)\n")
     add(_md_table(sum_j, "joint_noise_std", "rad"))
+
+    # -- the other tasks' experiments (each task module contributes its own section) -------------------
+    ctx = ReportContext(out, runs, episodes, workers, progress)
+    for name, exp in demo_experiments().items():
+        if exp.report is not None and name not in ("button", "knob", "door"):
+            add(exp.report(ctx))
 
     # -- time series ----------------------------------------------------------------------------------
     add("\n## Time series (as the thesis's chapter 5 figures)\n")

@@ -18,6 +18,7 @@ scripted policies and its experiments (:class:`Experiment`). Adding a task is fi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -62,8 +63,10 @@ class ProgressMetric:
 class Experiment:
     """A thesis-style experiment the ``demo`` command runs: stationary vs moving goal, one episode each.
 
-    ``name`` is what ``impedance-gym demo --task NAME`` takes; ``values`` are the stiffnesses (``unit``) it
-    runs at; ``kwargs`` the fixed env kwargs; ``phases`` labels the policy phases in the figure.
+    ``name`` is what ``impedance-gym demo --task NAME`` takes; ``values`` are the values of ``param``
+    (``unit``) it runs at; ``kwargs`` the fixed env kwargs; ``phases`` labels the policy phases in the
+    figure. ``report``, if given, writes the experiment's section of ``impedance-gym report``: called with
+    an :class:`impedance_gym.evaluation.report.ReportContext`, it returns Markdown.
     """
 
     name: str
@@ -75,6 +78,7 @@ class Experiment:
     kwargs: dict[str, Any] = field(default_factory=dict)
     phases: dict[int, str] = field(default_factory=dict)
     param: str = "stiffness"
+    report: Callable[[Any], str] | None = None
 
 
 def sample(rng: np.random.Generator, value_range: tuple[float, float]) -> float:
