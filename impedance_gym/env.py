@@ -24,7 +24,7 @@ from gymnasium import spaces
 from impedance_gym.actions import ACTION_MODES, ActionMap
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES
 from impedance_gym.observations import N_COMMON_OBS, SHARED_OBSERVATION_ROWS, common_observation
-from impedance_gym.robot import READY_QPOS, asset_path
+from impedance_gym.robot import READY_QPOS, load_model
 from impedance_gym.simulation import Simulation, WeldGrasp
 from impedance_gym.tasks.base import Task
 from impedance_gym.validation import check_choice, check_int, check_nonnegative
@@ -105,7 +105,7 @@ class InteractionEnv(gym.Env):
         self._camera = camera
         self._renderer: mujoco.Renderer | None = None
 
-        model = mujoco.MjModel.from_xml_path(str(asset_path(self.task.scene_file)))
+        model = load_model(self.task.scene_file)
         self._check_render_args(model, width, height, camera)
         tracked = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in self.task.tracked_joints]
         if min(tracked, default=0) < 0:

@@ -42,8 +42,19 @@ def asset_path(name: str) -> Path:
     return path
 
 
-def load_model(name: str = "baxter_arm.xml") -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(asset_path(name)))
+def load_model(name: str | Path = "baxter_arm.xml") -> mujoco.MjModel:
+    """Compile a scene: a file name in the package's assets, or a path to a scene anywhere.
+
+    ``<include file="baxter_arm.xml"/>`` resolves to the packaged arm wherever the scene lives (the arm
+    is handed to MuJoCo's virtual file system), so a task outside the package needs only its own scene.
+    """
+    path = Path(name)
+    if not path.is_absolute():
+        path = asset_path(str(name))
+    if not path.is_file():
+        raise FileNotFoundError(f"no scene file {path}")
+    arm = asset_path("baxter_arm.xml").read_bytes()
+    return mujoco.MjModel.from_xml_path(str(path), assets={"baxter_arm.xml": arm})
 
 
 @dataclass(frozen=True)

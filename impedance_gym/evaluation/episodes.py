@@ -159,13 +159,13 @@ def make_env_and_policy(env_id: str, policy_name: str, env_kwargs: dict[str, Any
     Bad ids, kwargs or policy names raise :class:`InvalidConfigError` (a ``ValueError``) with the reason.
     """
     import impedance_gym  # noqa: F401  (registers the ids)
-    from impedance_gym import ENV_IDS
     from impedance_gym.policies import make_policy
+    from impedance_gym.registration import env_ids
 
     try:
         env = gymnasium.make(env_id, **(env_kwargs or {}))
     except gymnasium.error.Error as exc:  # unknown id / version
-        raise InvalidConfigError(f"unknown environment {env_id!r} ({exc}); known ids: {', '.join(ENV_IDS)}") from None
+        raise InvalidConfigError(f"unknown environment {env_id!r} ({exc}); known ids: {', '.join(env_ids())}") from None
     except (ValueError, TypeError) as exc:  # a kwarg the task rejects, or one it does not take
         raise InvalidConfigError(f"invalid env kwargs for {env_id}: {exc}") from None
     try:

@@ -2,11 +2,13 @@
 
 A task (dm_control's shape) knows its scene and its part of the world; it never touches the controller:
 
-* class attributes: ``scene_file`` (in ``assets/``), ``task_box`` (world box for goal_absolute positions,
-  also bounding x_d), ``grasp`` (a :class:`GraspSpec` or None), ``observation_size`` (its part of the
-  observation, after the shared 39), ``tracked_joints`` (joints whose running maximum over every physics
-  step the simulation records, :meth:`Task.tracked_max`), ``progress`` (a :class:`ProgressMetric`: what
-  the demo, video, report and sweep show of it);
+* class attributes: ``scene_file`` (a file name in the package's ``assets/``, or an absolute path to a
+  scene anywhere: its ``<include file="baxter_arm.xml"/>`` finds the packaged arm either way),
+  ``task_box`` (world box for goal_absolute positions, also bounding x_d), ``grasp`` (a
+  :class:`GraspSpec` or None), ``observation_size`` (its part of the observation, after the shared 39),
+  ``tracked_joints`` (joints whose running maximum over every physics step the simulation records,
+  :meth:`Task.tracked_max`), ``progress`` (a :class:`ProgressMetric`: what the demo, video, report and
+  sweep show of it);
 * ``__init__(**kwargs)``: the task's own kwargs, validated (ValueError naming the kwarg);
 * :meth:`bind` (once, with the :class:`impedance_gym.simulation.Simulation`), :meth:`initialize_episode`
   (per reset: sample the hidden properties into the model, return their ``info``), :meth:`observation`,
