@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import impedance_gym  # noqa: F401
+from impedance_gym import ENV_IDS
 from impedance_gym.controller import HAVE_NUMBA
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
@@ -37,6 +38,38 @@ def test_compiled_loop_matches_python_loop(noise):
         assert a["peak_force"] == pytest.approx(b["peak_force"], abs=1e-9)
         np.testing.assert_allclose(a["joint_torque"], b["joint_torque"], atol=1e-9)
         assert a["torque_saturated"] == b["torque_saturated"]
+
+
+def scripted_rollout(env_id: str, backend: str, **kwargs):
+    """A whole moving-goal episode: observations and per-step infos."""
+    from impedance_gym.policies import make_policy
+
+    env = gym.make(env_id, controller_backend=backend, **kwargs)
+    policy = make_policy("moving-goal", env)
+    obs, info = env.reset(seed=3)
+    observations, infos = [obs], []
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        observations.append(obs)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    env.close()
+    return np.array(observations), infos
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("noise", [{}, {"ft_noise_std": 0.05, "joint_noise_std": 1e-3}], ids=["exact", "noisy"])
+def test_compiled_loop_matches_python_loop_on_whole_episodes_of_every_task(env_id, noise):
+    """numba and numpy backends: the same torques (1e-9 N m) at every env step of whole scripted episodes."""
+    fast, fast_info = scripted_rollout(env_id, "numba", **noise)
+    slow, slow_info = scripted_rollout(env_id, "numpy", **noise)
+    assert fast.shape == slow.shape and fast_info[-1]["is_success"] == slow_info[-1]["is_success"]
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
+    for a, b in zip(fast_info, slow_info, strict=True):
+        np.testing.assert_allclose(a["joint_torque"], b["joint_torque"], rtol=0, atol=1e-9)
+        assert a["max_torque_ratio"] == pytest.approx(b["max_torque_ratio"], abs=1e-9)
+        assert a["peak_force"] == pytest.approx(b["peak_force"], abs=1e-9)
 
 
 def test_compiled_loop_tracks_the_button_travel_every_physics_step():
