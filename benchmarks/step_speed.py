@@ -54,17 +54,17 @@ def env_step_seconds(env_id: str, n_env_steps: int, backend: str) -> tuple[float
 def law_seconds(env_id: str, backend: str, n_calls: int) -> tuple[float, float]:
     env = gym.make(env_id, controller_backend=backend)
     env.reset(seed=0)
-    u = env.unwrapped
-    u.sensor.compiled = backend == "numba"
-    u.controller.torque(u.data, u.goal_pos, u.goal_mat, u.wrench)
-    u.sensor.measure(u.data, u.wrench)
+    sim = env.unwrapped.sim
+    sim.sensor.compiled = backend == "numba"
+    sim.controller.torque(sim.data, sim.goal_pos, sim.goal_mat, sim.wrench)
+    sim.sensor.measure(sim.data, sim.wrench)
     t0 = time.perf_counter()
     for _ in range(n_calls):
-        u.controller.torque(u.data, u.goal_pos, u.goal_mat, u.wrench)
+        sim.controller.torque(sim.data, sim.goal_pos, sim.goal_mat, sim.wrench)
     t_law = (time.perf_counter() - t0) / n_calls
     t0 = time.perf_counter()
     for _ in range(n_calls):
-        u.sensor.measure(u.data, u.wrench)
+        sim.sensor.measure(sim.data, sim.wrench)
     return t_law, (time.perf_counter() - t0) / n_calls
 
 

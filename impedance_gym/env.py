@@ -238,9 +238,9 @@ class InteractionEnv(gym.Env):
         info = self._info(task_info, step_ratio=sim.step_torque_ratio, saturated=sim.step_saturated)
         info.update({f"reward_{k}": v for k, v in terms.items()})
         terminated = bool(task_info["is_success"]) or exceeded
-        self._last_info = info
+        self._last_info = info  # a fresh dict per step (returned as it is; copied only if it is repeated)
         self._episode_over = terminated
-        return obs, float(reward), terminated, False, _copied(info)
+        return obs, float(reward), terminated, False, info
 
     def _apply_action(self, action: np.ndarray) -> None:
         sim = self.sim

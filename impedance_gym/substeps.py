@@ -303,6 +303,23 @@ class CompiledLoop:
         self.monitors = Monitors(p.tracked_qpos, p.qpos_max, d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
         self._empty_ftnoise = np.zeros((1, 6))
+        self._entry = self._compiled_entry()
+
+    def _compiled_entry(self):
+        """The compiled loop's entry point for these argument types, resolved once per binding.
+
+        numba's dispatcher types every argument on every call, and typing a named tuple of arrays goes
+        through a slow Python path (~15 us per call here, as much as three physics steps); the entry point
+        of the already typed overload skips that and only unboxes the arrays.
+        """
+        from numba import typeof
+
+        g = self.parts.controller.gains
+        sample = (1, self.handles, self.state, self.law, g.kp, g.kd, g.md, self.sense, self.monitors,
+                  self._empty_qnoise, self._empty_ftnoise, False)  # fmt: skip
+        signature = tuple(typeof(a) for a in sample)
+        substep_loop.compile(signature)
+        return substep_loop.overloads[signature].entry_point
 
     def run(self, n: int, q_noise: np.ndarray | None, ft_noise: np.ndarray | None) -> tuple[float, bool, float, bool]:
         """Run n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
@@ -311,7 +328,7 @@ class CompiledLoop:
                 or self.monitors.track_max is not p.qpos_max):  # fmt: skip
             self.bind()
         g = p.controller.gains
-        return substep_loop(
+        return self._entry(
             n, self.handles, self.state, self.law, g.kp, g.kd, g.md, self.sense, self.monitors,
             self._empty_qnoise if q_noise is None else q_noise,
             self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None,
@@ -319,7 +336,7 @@ class CompiledLoop:
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("functions", "handles", "state", "law", "sense", "monitors"):
+        for key in ("functions", "handles", "state", "law", "sense", "monitors", "_entry"):
             state.pop(key, None)
         state["_bound_to"] = None
         return state

@@ -1,4 +1,8 @@
-"""Every registered env: the Gymnasium contract, copies, vectorisation, rendering, bad actions."""
+"""Every registered env: the Gymnasium contract, copies, vectorisation, rendering, bad actions, rewards.
+
+Generic on purpose: a new task module is picked up with no edit here. What a test needs to know of a task
+comes from the task class (``property_ranges``: its hidden properties and a representative range).
+"""
 
 from __future__ import annotations
 
@@ -14,14 +18,30 @@ from support import gl_unavailable
 
 import impedance_gym
 from impedance_gym.policies import make_policy
+from impedance_gym.registration import task_entry
 
 ENV_IDS = impedance_gym.ENV_IDS
-# per env: a stiffness range in its own unit and its pose randomisation, for the seeded-determinism test
-RANDOMISED = {
-    "ButtonPress-v0": {"stiffness": (100.0, 800.0), "button_tilt_range": 0.2},
-    "KnobTurn-v0": {"stiffness": (5.0, 15.0), "knob_yaw_range": 0.3},
-    "DoorOpen-v0": {"stiffness": (5.0, 15.0), "door_yaw_range": 0.05},
-}
+
+
+def ranges(env_id: str) -> dict[str, tuple[float, float]]:
+    """The task's hidden properties and their representative ranges (every task must declare some)."""
+    found = task_entry(env_id).task_class.property_ranges
+    assert found, f"{env_id}: the task declares no property_ranges"
+    return dict(found)
+
+
+def zero_action(env) -> np.ndarray:
+    return np.zeros(env.action_space.shape, dtype=np.float32)
+
+
+def scripted_episode(env, policy, seed: int):
+    obs, info = env.reset(seed=seed)
+    steps = [(obs, info)]
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+        steps.append((obs, info, reward))
+        if terminated or truncated:
+            return steps
 
 
 @pytest.mark.parametrize("action_mode", ["goal_delta", "goal_absolute", "variable_impedance"])
@@ -39,7 +59,7 @@ def test_check_env_passes(env_id, action_mode):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_seed_same_trajectory_bit_for_bit(env_id, noise):
     def rollout():
-        env = gym.make(env_id, **RANDOMISED[env_id], **noise)
+        env = gym.make(env_id, **ranges(env_id), **noise)
         env.action_space.seed(123)
         obs, info = env.reset(seed=7)
         trace = [obs]
@@ -55,38 +75,49 @@ def test_same_seed_same_trajectory_bit_for_bit(env_id, noise):
     assert np.all(np.isfinite(a))
 
 
-def test_all_three_tasks_are_registered():
-    assert set(ENV_IDS) == {"ButtonPress-v0", "KnobTurn-v0", "DoorOpen-v0"}
+def test_the_thesis_tasks_are_registered():
+    assert {"ButtonPress-v0", "KnobTurn-v0", "DoorOpen-v0"} <= set(ENV_IDS)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_stiffness_range_is_sampled_per_reset_and_reported(env_id):
-    low, high = RANDOMISED[env_id]["stiffness"]
-    env = gym.make(env_id, stiffness=(low, high))
-    seen = {env.reset(seed=s)[1]["env_stiffness"] for s in range(5)}
-    assert len(seen) == 5 and all(low <= k <= high for k in seen)
-    fixed = gym.make(env_id, stiffness=low)
-    assert fixed.reset(seed=0)[1]["env_stiffness"] == low
+def test_hidden_properties_are_sampled_per_reset_and_reported(env_id):
+    for name, (low, high) in ranges(env_id).items():
+        env = gym.make(env_id, **{name: (low, high)})
+        infos = [env.reset(seed=s)[1] for s in range(5)]
+        keys = [k for k in infos[0] if k.startswith("env_") and len({i[k] for i in infos}) == 5]
+        assert keys, f"{name}: no env_* info entry varies over 5 resets"
+        assert all(low <= i[keys[0]] <= high for i in infos)
+        fixed = gym.make(env_id, **{name: low})
+        assert fixed.reset(seed=0)[1][keys[0]] == low
+
+
+STEP_KEYS = ("ee_wrench", "peak_force", "max_torque_ratio", "episode_max_torque_ratio", "torque_saturated",
+             "goal_pose", "ee_pose", "joint_torque", "stiffness_scale", "is_success", "grasped", "unstable", "time",
+             "force_limit_exceeded", "reward_shaping", "reward_success", "reward_ctrl", "reward_potential")
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_spaces_info_and_hidden_stiffness(env_id):
+def test_spaces_info_and_hidden_properties(env_id):
     env = gym.make(env_id)
-    obs, info = env.reset(seed=0)
+    obs, reset_info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     grasping = env.unwrapped.task.grasp is not None
     assert env.action_space.shape == ((7,) if grasping else (6,))
-    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-    for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated", "goal_pose",
-                "ee_pose", "is_success", "grasped", "unstable"):
+    _, _, _, _, info = env.step(zero_action(env))
+    for key in STEP_KEYS:
         assert key in info, key
-    # the true stiffness is not in the observation: same seed, different springs, same observations
-    soft, stiff = gym.make(env_id, stiffness=2.0), gym.make(env_id, stiffness=20.0)
+    assert info["ee_wrench"].shape == (6,) and info["goal_pose"].shape == (4, 4) and info["ee_pose"].shape == (4, 4)
+    # reset's info has every key a step's has (Gymnasium v5 envs do the same), with the success flag off
+    assert set(info) == set(reset_info) and reset_info["is_success"] is False
+    assert reset_info["reward_shaping"] == 0.0 and reset_info["reward_success"] == 0.0
+    # the true properties are not in the observation: same seed, low vs high values, same observations
+    lows = {k: v[0] for k, v in ranges(env_id).items()}
+    highs = {k: v[1] for k, v in ranges(env_id).items()}
+    soft, stiff = gym.make(env_id, **lows), gym.make(env_id, **highs)
     a, b = soft.reset(seed=3)[0], stiff.reset(seed=3)[0]
     assert np.array_equal(a, b)
-    zero = np.zeros(env.action_space.shape, dtype=np.float32)
     for _ in range(3):  # before any contact the trajectories stay identical
-        a, b = soft.step(zero)[0], stiff.step(zero)[0]
+        a, b = soft.step(zero_action(soft))[0], stiff.step(zero_action(stiff))[0]
     assert np.array_equal(a, b)
 
 
@@ -126,7 +157,8 @@ def test_render(env_id):
     env.reset(seed=0)
     frame = env.render()
     env.close()
-    assert frame.shape == (120, 160, 3) and frame.std() > 10
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 10 and len(np.unique(frame.reshape(-1, 3), axis=0)) > 50  # a scene, not a blank
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -140,36 +172,43 @@ def test_cli_evaluate_json(env_id, capsys):
     assert summary["env_id"] == env_id and summary["success_rate"] == 1.0
 
 
+@pytest.mark.parametrize("policy_name", ["moving-goal", "stationary-goal"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_scripted_policies_never_read_the_stiffness(env_id):
-    """The same seed with different true stiffness gives the same first actions (before contact)."""
-    actions = []
-    for k in (3.0, 30.0):
-        env = gym.make(env_id, stiffness=k)
-        policy = make_policy("moving-goal", env)
-        obs, info = env.reset(seed=0)
-        first = []
-        for _ in range(5):
-            a = policy(obs, info)
-            first.append(a)
-            obs, _, _, _, info = env.step(a)
-        actions.append(np.array(first))
-    np.testing.assert_array_equal(actions[0], actions[1])
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_dense_reward_telescopes(env_id):
-    """Potential-based shaping: the dense return is Phi_end - Phi_0 + 10 success - sum(costs)."""
-    env = gym.make(env_id)
-    policy = make_policy("moving-goal", env)
-    obs, info = env.reset(seed=2)
-    phi0 = env.unwrapped.task.potential()
-    total = costs = 0.0
+def test_scripted_policies_never_read_the_hidden_properties(env_id, policy_name):
+    """Over a whole episode: a policy made for an env with other hidden properties, fed the same observations
+    and an info whose env_* entries are wrong, chooses exactly the same actions."""
+    lows = {k: v[0] for k, v in ranges(env_id).items()}
+    highs = {k: v[1] for k, v in ranges(env_id).items()}
+    env = gym.make(env_id, **lows)
+    policy = make_policy(policy_name, env)
+    other = make_policy(policy_name, gym.make(env_id, **highs))
+    obs, info = env.reset(seed=0)
+    steps = 0
     while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs, info))
-        total += reward
-        costs += info["reward_ctrl"] + info.get("reward_arc", 0.0)
+        lied = {k: (10.0 * v if k.startswith("env_") and isinstance(v, float) else v) for k, v in info.items()}
+        action = policy(obs, info)
+        np.testing.assert_array_equal(action, other(obs, lied))
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
         if terminated or truncated:
             break
+    assert steps > 50
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_dense_reward_telescopes_and_sparse_success_pays_one(env_id):
+    """Potential-based shaping: the dense return is Phi_end - Phi_0 + 10 success - sum(costs); the sparse
+    reward of the same (seeded, deterministic) episode is 0 on every step but the success step, which pays 1."""
+    env = gym.make(env_id)
+    steps = scripted_episode(env, make_policy("moving-goal", env), seed=2)
+    phi0 = steps[0][1]["reward_potential"]
+    info = steps[-1][1]
     assert info["is_success"]
+    costs = sum(i["reward_ctrl"] + sum(v for k, v in i.items() if k.startswith("reward_") and k not in STEP_KEYS)
+                for _, i, _ in steps[1:])  # fmt: skip
+    total = sum(r for _, _, r in steps[1:])
     assert total == pytest.approx(info["reward_potential"] - phi0 + 10.0 - costs, abs=1e-9)
+    sparse_env = gym.make(env_id, reward_type="sparse")
+    sparse = scripted_episode(sparse_env, make_policy("moving-goal", sparse_env), seed=2)
+    rewards = [r for _, _, r in sparse[1:]]
+    assert len(rewards) == len(steps) - 1 and rewards[-1] == 1.0 and set(rewards[:-1]) == {0.0}

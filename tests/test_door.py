@@ -208,10 +208,3 @@ def test_observation_layout_and_info():
     for key in ("door_angle", "hinge_torque", "arc_deviation", "arc_deviation_max", "is_success",
                 "reward_shaping", "reward_potential", "reward_arc"):
         assert key in info
-
-
-def test_sparse_reward():
-    env = make(reward_type="sparse")
-    env.reset(seed=0)
-    _, reward, *_ = env.step(np.zeros(7, dtype=np.float32))
-    assert reward == 0.0

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-import pickle
 import subprocess
 import sys
 import warnings
@@ -12,7 +10,6 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from support import gl_unavailable
 
 import impedance_gym
 from impedance_gym.actions import MAX_GOAL_OFFSET
@@ -151,19 +148,6 @@ def test_pressed_latch_is_observed():
     assert seen[-1][1] < 0.2 * env.unwrapped.task.travel and seen[0][1] < 0.2 * env.unwrapped.task.travel
 
 
-def test_info_keys():
-    env = make()
-    _, info = env.reset(seed=0)
-    _, _, _, _, info = env.step(np.zeros(6))
-    for key in ("env_stiffness", "ee_wrench", "peak_force", "max_torque_ratio", "torque_saturated",
-                "goal_pose", "ee_pose", "is_success", "pressed", "unstable"):
-        assert key in info
-    assert info["ee_wrench"].shape == (6,)
-    assert info["goal_pose"].shape == (4, 4) and info["ee_pose"].shape == (4, 4)
-    for term in ("reward_shaping", "reward_success", "reward_ctrl", "reward_potential"):
-        assert term in info
-
-
 def test_unstable_physics_truncates_with_flag_and_finite_observation(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log (MUJOCO_LOG.TXT) into the working directory
     env = make()
@@ -176,50 +160,6 @@ def test_unstable_physics_truncates_with_flag_and_finite_observation(tmp_path, m
         env.step(np.zeros(6))
     env.reset(seed=1)
     env.step(np.zeros(6))
-
-
-def test_sparse_reward():
-    env = make(reward_type="sparse")
-    env.reset(seed=0)
-    _, reward, *_ = env.step(np.zeros(6))
-    assert reward == 0.0
-
-
-def test_pickle_and_deepcopy_continue_identically():
-    env = make(ft_noise_std=0.01)
-    env.reset(seed=4)
-    for _ in range(5):
-        env.step(np.full(6, 0.2))
-    clones = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
-    ref = [env.step(np.full(6, -0.3))[0] for _ in range(5)]
-    for clone in clones:
-        out = [clone.step(np.full(6, -0.3))[0] for _ in range(5)]
-        assert np.array_equal(np.array(ref), np.array(out))
-
-
-def test_async_vector_env_with_two_workers():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("ButtonPress-v0")] * 2)
-    try:
-        obs, infos = envs.reset(seed=[0, 1])
-        assert obs.shape == (2, 47)
-        for _ in range(3):
-            obs, rewards, terms, truncs, infos = envs.step(np.zeros((2, 6), dtype=np.float32))
-        assert np.all(np.isfinite(obs)) and rewards.shape == (2,)
-    finally:
-        envs.close()
-
-
-def test_render_rgb_array_shows_the_scene():
-    reason = gl_unavailable()
-    if reason:
-        pytest.skip(reason)
-    env = make(render_mode="rgb_array", width=160, height=120)
-    env.reset(seed=0)
-    frame = env.render()
-    env.close()
-    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
-    assert frame.std() > 10  # not blank
-    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
 
 
 def _episode_return(hold: bool) -> tuple[float, dict, float, float]:

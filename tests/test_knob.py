@@ -190,9 +190,6 @@ def test_observation_layout_matches_the_state():
     assert obs[KNOB_OBS["knob_angle"]] == info["knob_angle"] == u.task.knob_angle
     assert obs[KNOB_OBS["grasped"]] == 0.0
     assert {"reward_shaping", "reward_potential", "reward_success", "reward_ctrl"} <= set(info)
-    sparse = make(reward_type="sparse")
-    sparse.reset(seed=0)
-    assert sparse.step(np.zeros(7))[1] == 0.0
 
 
 # -- scripted policies (thesis §5.2.2) -------------------------------------------------------------

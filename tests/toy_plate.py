@@ -37,6 +37,7 @@ class TogglePlateTask(Task):
     observation_size = 4
     tracked_joints = ("plate_slide",)
     progress = ProgressMetric("plate_travel", "plate travel", "mm", 1e3)
+    property_ranges = {"stiffness": (100.0, 600.0)}
 
     def __init__(self, stiffness: float | tuple[float, float] = 300.0) -> None:
         self.spring = SpringJoint("plate_slide", check_range("stiffness", stiffness, positive=True), 1.0,

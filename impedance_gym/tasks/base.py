@@ -139,6 +139,9 @@ class Task:
     progress: ClassVar[ProgressMetric | None] = None
     # per-step info entries whose episode maximum of |value| the sweep also records (as <key>_max)
     track_abs_max: ClassVar[tuple[str, ...]] = ()
+    # the hidden environment properties: kwarg -> a representative (low, high) range (for sweeps, the
+    # suite-wide tests and the docs); they are reported in info under names starting with "env_"
+    property_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
 
     sim: Simulation
 

@@ -113,6 +113,7 @@ class ButtonPressTask(Task):
     observation_size = 8
     tracked_joints = ("button_slide",)  # running max of the travel
     progress = ProgressMetric("button_travel", "button travel", "mm", 1e3, episode_key="button_max_travel")
+    property_ranges = {"stiffness": (100.0, 800.0)}
 
     def __init__(
         self,

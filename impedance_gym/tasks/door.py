@@ -133,6 +133,7 @@ class DoorOpenTask(Task):
     grasp = GraspSpec("door_knob", "knob")
     tracked_joints = ("door_hinge",)  # running max of the door angle
     progress = ProgressMetric("door_angle", "door angle", "deg", math.degrees(1.0), angle=True)
+    property_ranges = {"stiffness": (5.0, 15.0)}
     track_abs_max = ("hinge_torque",)
 
     def __init__(

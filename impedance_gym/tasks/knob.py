@@ -147,6 +147,7 @@ class KnobTurnTask(Task):
     grasp = GraspSpec("knob_grip", "knob_grasp")
     tracked_joints = ("knob_hinge",)  # running max of the knob angle
     progress = ProgressMetric("knob_angle", "knob angle", "deg", math.degrees(1.0), angle=True)
+    property_ranges = {"stiffness": (5.0, 15.0)}
 
     def __init__(
         self,
