@@ -184,8 +184,13 @@ class Simulation:
         return not unstable
 
     def close(self) -> None:
-        """Drop the compiled loop's binding (it refers back to this object: no cycle left for the GC)."""
+        """Drop the compiled loop's binding (rebuilt on the next run)."""
         self._loop = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_loop"] = None  # raw pointers and addresses: a copy binds its own loop on its first run
+        return state
 
     def _run_python(self, n: int, q_noise, ft_noise) -> tuple[float, bool, float, bool]:
         """Reference substep loop (the compiled one in impedance_gym.substeps does the same)."""

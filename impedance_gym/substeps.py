@@ -23,6 +23,7 @@ import ctypes
 import glob
 import math
 import os
+import weakref
 from typing import NamedTuple
 
 import mujoco
@@ -230,13 +231,15 @@ def substep_loop(n, h, s, law, kp, kd, md, sense, mon, q_noise, ft_noise, use_ft
     return step_ratio, saturated, peak, False
 
 
+# MuJoCo's warnings after which it resets the data (bad ctrl included: a NaN torque is zeroed, not applied)
 BAD_STATE_WARNINGS = np.array([int(w) for w in (
-    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)])
+    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL)])
 
 
 @njit(cache=True)
 def state_is_sane(qpos, qvel, warning_counts, bad_warnings) -> bool:
-    """False after NaN/Inf in the state or a MuJoCo bad-qacc/qvel/qpos warning (MuJoCo then resets the data)."""
+    """False after NaN/Inf in the state or a MuJoCo bad-qacc/qvel/qpos/ctrl warning (MuJoCo then resets)."""
     for w in bad_warnings:
         if warning_counts[w] > 0:
             return False
@@ -279,9 +282,13 @@ class CompiledLoop:
     """
 
     def __init__(self, parts) -> None:
-        self.parts = parts
+        self._parts = weakref.ref(parts)  # the simulation owns this loop: no reference cycle back to it
         self.functions = mujoco_functions()
         self._bound_to = None
+
+    @property
+    def parts(self):
+        return self._parts()
 
     def bind(self) -> None:
         p = self.parts
@@ -333,14 +340,3 @@ class CompiledLoop:
             self._empty_qnoise if q_noise is None else q_noise,
             self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None,
         )  # fmt: skip
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        for key in ("functions", "handles", "state", "law", "sense", "monitors", "_entry"):
-            state.pop(key, None)
-        state["_bound_to"] = None
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self.functions = mujoco_functions()
