@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import glob
+import inspect
 import math
 import os
 import weakref
@@ -174,44 +175,54 @@ class Monitors(NamedTuple):
 
 
 @njit(cache=True)
-def substep_loop(n, h, s, law, kp, kd, md, sense, mon, q_noise, ft_noise, use_ft_noise):
-    """n physics steps; returns (max torque ratio, saturated, peak force, unstable)."""
+def substep_loop(  # the fields of Handles, ArmState, LawArrays, (kp, kd, md), SensorArrays, Monitors, in order
+    n, fns, m_ptr, d_ptr, dm_ptr, noisy,
+    d_qpos, d_qvel, dm_qpos, dm_qvel, arm_qadr, arm_dof,
+    src_ee_pos, src_ee_mat, src_qpos, src_qvel, src_bias, src_passive,
+    src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_m, m_rownnz, m_rowadr, m_colind, jac, jdq,
+    goal_pos, goal_mat, posture, k_post, d_null, damping2, tau_limit, ctrl, act, tau, kp, kd, md,
+    s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel, cacc, hand_mass,
+    wrench, measured_wrench, track_qadr, track_max, warning_counts, bad_warnings, q_noise, ft_noise, use_ft_noise,
+):  # fmt: skip
+    """n physics steps; returns (max torque ratio, saturated, peak force, unstable).
+
+    The arguments are the named tuples' fields, flattened in :meth:`CompiledLoop.bind` (numba types a
+    named tuple of arrays slowly at every call, and the loop ran 8 % slower on their fields).
+    """
     step_ratio = 0.0
     saturated = False
     peak = 0.0
-    nv = s.qvel.shape[0]
+    nv = d_qvel.shape[0]
     y = np.empty(7)
     my = np.empty(7)
-    wrench, measured_wrench = sense.wrench, sense.measured_wrench
     for i in range(n):
-        _call_md(h.fns[STEP1], h.model, h.data)
-        if h.noisy:
-            for k in range(s.qpos.shape[0]):
-                s.measured_qpos[k] = s.qpos[k]
+        _call_md(fns[STEP1], m_ptr, d_ptr)
+        if noisy:
+            for k in range(d_qpos.shape[0]):
+                dm_qpos[k] = d_qpos[k]
             for k in range(nv):
-                s.measured_qvel[k] = s.qvel[k]
-            for k in range(s.arm_qadr.shape[0]):
-                s.measured_qpos[s.arm_qadr[k]] += q_noise[i, 0, k]
-                s.measured_qvel[s.arm_dof[k]] += q_noise[i, 1, k]
-            _call_md(h.fns[KINEMATICS], h.model, h.source)
-            _call_md(h.fns[COM_POS], h.model, h.source)
-            _call_md(h.fns[MAKE_M], h.model, h.source)
-            _call_md(h.fns[COM_VEL], h.model, h.source)
-            _call_md(h.fns[PASSIVE], h.model, h.source)
-            _call_rne(h.fns[RNE], h.model, h.source, 0, law.bias.ctypes.data)
-        arm_jacobians(law.ee_pos, law.cdof, law.cdof_dot, law.cvel_body, law.origin, law.qvel, law.jac, law.jdq)
+                dm_qvel[k] = d_qvel[k]
+            for k in range(arm_qadr.shape[0]):
+                dm_qpos[arm_qadr[k]] += q_noise[i, 0, k]
+                dm_qvel[arm_dof[k]] += q_noise[i, 1, k]
+            _call_md(fns[KINEMATICS], m_ptr, dm_ptr)
+            _call_md(fns[COM_POS], m_ptr, dm_ptr)
+            _call_md(fns[MAKE_M], m_ptr, dm_ptr)
+            _call_md(fns[COM_VEL], m_ptr, dm_ptr)
+            _call_md(fns[PASSIVE], m_ptr, dm_ptr)
+            _call_rne(fns[RNE], m_ptr, dm_ptr, 0, src_bias.ctypes.data)
+        arm_jacobians(src_ee_pos, src_cdof, src_cdof_dot, src_cvel_body, src_origin, src_qvel, jac, jdq)
         for k in range(6):
             measured_wrench[k] = wrench[k] + ft_noise[i, k] if use_ft_noise else wrench[k]
-        impedance_acceleration(law.ee_pos, law.ee_mat, law.jac, law.jdq, law.qpos, law.qvel, law.goal_pos,
-                               law.goal_mat, measured_wrench, kp, kd, md, law.posture, law.posture_stiffness,
-                               law.null_damping, law.pinv_damping2, y)  # fmt: skip
-        arm_mass_times(law.mass_sparse, law.m_rownnz, law.m_rowadr, law.m_colind, y, my)
-        r = saturated_torque(my, law.bias, law.passive, law.jac, measured_wrench, law.torque_limits, law.tau)
-        for k in range(law.actuators.shape[0]):
-            law.ctrl[law.actuators[k]] = law.tau[k]
-        _call_md(h.fns[STEP2], h.model, h.data)
-        _wrench_kernel(sense.force, sense.torque, sense.ft_mat, sense.ft_pos, sense.ee_pos, sense.com, sense.ximat,
-                       sense.inertia_diag, sense.origin, sense.cvel, sense.cacc, sense.hand_mass, wrench)
+        impedance_acceleration(src_ee_pos, src_ee_mat, jac, jdq, src_qpos, src_qvel, goal_pos, goal_mat,
+                               measured_wrench, kp, kd, md, posture, k_post, d_null, damping2, y)
+        arm_mass_times(src_m, m_rownnz, m_rowadr, m_colind, y, my)
+        r = saturated_torque(my, src_bias, src_passive, jac, measured_wrench, tau_limit, tau)
+        for k in range(act.shape[0]):
+            ctrl[act[k]] = tau[k]
+        _call_md(fns[STEP2], m_ptr, d_ptr)
+        _wrench_kernel(s_force, s_torque, ft_mat, ft_pos, ee_pos, com, ximat, inertia_diag, origin, cvel,
+                       cacc, hand_mass, wrench)
         if r > step_ratio:
             step_ratio = r
         if r > 1.0:
@@ -219,16 +230,22 @@ def substep_loop(n, h, s, law, kp, kd, md, sense, mon, q_noise, ft_noise, use_ft
         f = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
         if f > peak:
             peak = f
-        for k in range(mon.track_qadr.shape[0]):
-            if s.qpos[mon.track_qadr[k]] > mon.track_max[k]:
-                mon.track_max[k] = s.qpos[mon.track_qadr[k]]
-        if not state_is_sane(s.qpos, s.qvel, mon.warning_counts, mon.bad_warnings):
+        for k in range(track_qadr.shape[0]):
+            if d_qpos[track_qadr[k]] > track_max[k]:
+                track_max[k] = d_qpos[track_qadr[k]]
+        if not state_is_sane(d_qpos, d_qvel, warning_counts, bad_warnings):
             return step_ratio, saturated, peak, True
     # after mj_step2 the kinematics lag the integrated state: refresh them for the observation
-    _call_md(h.fns[KINEMATICS], h.model, h.data)
-    _call_md(h.fns[COM_POS], h.model, h.data)
-    _call_md(h.fns[COM_VEL], h.model, h.data)
+    _call_md(fns[KINEMATICS], m_ptr, d_ptr)
+    _call_md(fns[COM_POS], m_ptr, d_ptr)
+    _call_md(fns[COM_VEL], m_ptr, d_ptr)
     return step_ratio, saturated, peak, False
+
+
+# the loop's parameters are the named tuples' fields in order: a field added to one must be added there too
+_N_FIELDS = sum(len(t._fields) for t in (Handles, ArmState, LawArrays, SensorArrays, Monitors)) + 3
+if len(inspect.signature(getattr(substep_loop, "py_func", substep_loop)).parameters) != _N_FIELDS + 4:
+    raise ImportError("substep_loop's parameters no longer match the named tuples' fields")
 
 
 # MuJoCo's warnings after which it resets the data (bad ctrl included: a NaN torque is zeroed, not applied)
@@ -310,20 +327,21 @@ class CompiledLoop:
         self.monitors = Monitors(p.tracked_qpos, p.qpos_max, d.warning.number, BAD_STATE_WARNINGS)
         self._empty_qnoise = np.zeros((1, 2, 7))
         self._empty_ftnoise = np.zeros((1, 6))
+        self._before_gains = (*self.handles, *self.state, *self.law)
+        self._after_gains = (*self.sense, *self.monitors)
         self._entry = self._compiled_entry()
 
     def _compiled_entry(self):
         """The compiled loop's entry point for these argument types, resolved once per binding.
 
-        numba's dispatcher types every argument on every call, and typing a named tuple of arrays goes
-        through a slow Python path (~15 us per call here, as much as three physics steps); the entry point
-        of the already typed overload skips that and only unboxes the arrays.
+        numba's dispatcher types every argument on every call (~60 of them); the entry point of the already
+        typed overload skips that and only unboxes them.
         """
         from numba import typeof
 
         g = self.parts.controller.gains
-        sample = (1, self.handles, self.state, self.law, g.kp, g.kd, g.md, self.sense, self.monitors,
-                  self._empty_qnoise, self._empty_ftnoise, False)  # fmt: skip
+        sample = (1, *self._before_gains, g.kp, g.kd, g.md, *self._after_gains, self._empty_qnoise,
+                  self._empty_ftnoise, False)  # fmt: skip
         signature = tuple(typeof(a) for a in sample)
         substep_loop.compile(signature)
         return substep_loop.overloads[signature].entry_point
@@ -336,7 +354,7 @@ class CompiledLoop:
             self.bind()
         g = p.controller.gains
         return self._entry(
-            n, self.handles, self.state, self.law, g.kp, g.kd, g.md, self.sense, self.monitors,
+            n, *self._before_gains, g.kp, g.kd, g.md, *self._after_gains,
             self._empty_qnoise if q_noise is None else q_noise,
             self._empty_ftnoise if ft_noise is None else ft_noise, ft_noise is not None,
         )  # fmt: skip
