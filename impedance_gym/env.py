@@ -19,6 +19,7 @@ from gymnasium import spaces
 from impedance_gym import rotations as rot
 from impedance_gym import stepmath
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES, ImpedanceController, ImpedanceGains
+from impedance_gym.rendering import MAX_FRAME_SIZE, RENDER_MODES, EnvRenderer
 from impedance_gym.robot import READY_QPOS, ArmIndices, asset_path
 from impedance_gym.sensing import MeasuredState, WristForceTorqueSensor
 from impedance_gym.substeps import BAD_STATE_WARNINGS, SubstepRunner, state_is_sane
@@ -121,7 +122,11 @@ COMMON_ARGUMENT_ROWS = (
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
     "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
     "the episode, not a success (no bonus), ``info['force_limit_exceeded']``; None: no limit |",
-    '| ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |',
+    '| ``render_mode`` | None | None, "rgb_array", "depth_array" (metres) or "human" (a MuJoCo window; needs a '
+    "display) |",
+    f"| ``width``, ``height`` | 480, 360 | frame or window size in pixels, each 1 to {MAX_FRAME_SIZE} |",
+    '| ``camera_name`` or ``camera_id`` | "overview" | a camera of the scene by name (``camera``: an alias) or '
+    "id (-1: MuJoCo's free camera); see :mod:`impedance_gym.rendering` |",
 )
 
 
@@ -136,7 +141,7 @@ def _pose(mat9: np.ndarray, pos: np.ndarray) -> np.ndarray:
 class InteractionEnv(gym.Env):
     """Shared machinery; concrete tasks subclass it (see :class:`impedance_gym.tasks.button.ButtonPressEnv`)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
     scene_file: str = ""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -161,7 +166,9 @@ class InteractionEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
-        camera: str = "overview",
+        camera: str | None = None,
+        camera_name: str | None = None,
+        camera_id: int | None = None,
     ) -> None:
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         self.reward_type = check_choice("reward_type", reward_type, REWARD_TYPES)
@@ -177,13 +184,11 @@ class InteractionEnv(gym.Env):
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         self.frame_skip = int(frame_skip)
         self.render_mode = render_mode
-        self._render_size = (int(height), int(width))
-        self._camera = camera
-        self._renderer: mujoco.Renderer | None = None
 
         self.model = mujoco.MjModel.from_xml_path(str(asset_path(self.scene_file)))
         self.data = mujoco.MjData(self.model)
-        self._check_render_args(width, height, camera)
+        self._renderer = EnvRenderer(self.model, self.data, render_mode, width, height, camera_name=camera_name,
+                                     camera_id=camera_id, camera=camera)  # fmt: skip
         self.arm = ArmIndices.from_model(self.model)
         self.base_gains = ImpedanceGains()
         self.controller = ImpedanceController(
@@ -213,15 +218,6 @@ class InteractionEnv(gym.Env):
         self._action_high = self.action_space.high.astype(np.float64)
         n_obs = N_COMMON_OBS + self.task_obs_size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
-
-    def _check_render_args(self, width: Any, height: Any, camera: Any) -> None:
-        vis = self.model.vis.global_
-        for name, value, limit in (("width", width, vis.offwidth), ("height", height, vis.offheight)):
-            if not isinstance(value, (int, np.integer)) or not 1 <= value <= limit:
-                raise ValueError(f"{name} must be an integer in [1, {limit}] (offscreen buffer), got {value!r}")
-        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera)) < 0:
-            names = tuple(self.model.camera(i).name for i in range(self.model.ncam))
-            raise ValueError(f"camera must be one of {names}, got {camera!r}")
 
     def joint_addresses(self, name: str) -> tuple[int, int, int]:
         """(joint id, qpos address, dof address) of a task joint."""
@@ -362,6 +358,8 @@ class InteractionEnv(gym.Env):
         obs = self._observation()
         self._last_obs = obs
         self._potential = self.potential()
+        if self.render_mode == "human":
+            self.render()
         return obs, self._info(task_info, step_ratio=0.0, saturated=False)
 
     def step(self, action):
@@ -395,6 +393,8 @@ class InteractionEnv(gym.Env):
             reward = float(task_info["is_success"])
         info = self._info(task_info, step_ratio=step_ratio, saturated=saturated)
         info.update({f"reward_{k}": v for k, v in terms.items()})
+        if self.render_mode == "human":
+            self.render()
         return obs, float(reward), bool(task_info["is_success"]) or exceeded, False, info
 
     # -- goal update ------------------------------------------------------------------------------
@@ -520,22 +520,10 @@ class InteractionEnv(gym.Env):
 
     # -- rendering --------------------------------------------------------------------------------
     def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            h, w = self._render_size
-            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self._renderer.update_scene(self.data, camera=self._camera)
-        return self._renderer.render().copy()
+        return self._renderer.render()
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
 
     def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_renderer"] = None  # GL contexts do not pickle; a copy makes its own on first render()
-        return state
+        return self.__dict__.copy()  # the EnvRenderer pickles without its GL context; a copy makes its own
