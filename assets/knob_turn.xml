@@ -14,6 +14,8 @@
   pads' give. A weld rigid in translation makes the impedance law's force feedback unstable (its loop
   factor I - Lambda/M_d per physics step, with the arm's translational operational-space inertia Lambda of
   3-11 kg > 2 M_d); the rotational Lambda is < 0.7 kg m^2, so rotation (hinge, end stop) stays rigid.
+  Camera knob_closeup (in knob_base) shows the turn from the side; the knob's marks are visual only (the knob
+  body's explicit inertial keeps them out of the dynamics).
 -->
 <mujoco model="knob_turn">
   <include file="baxter_arm.xml"/>
@@ -34,12 +36,20 @@
             contype="0" conaffinity="0"/>
       <geom name="knob_neck" type="cylinder" size="0.008 0.02" pos="0 0 0.035" material="knob_rose"
             contype="0" conaffinity="0"/>
+      <!-- the turn seen from the side: 0.35 m to the knob's +x (world), 0.10 m in front of it and above it,
+           looking at a point 4 cm in front of the knob centre (knob, probe, gripper and wrist in view); it
+           moves with the knob when the env places or yaws it -->
+      <camera name="knob_closeup" mode="fixed" pos="0.35 -0.10 -0.10" fovy="25"
+              xyaxes="0.1690 0 0.9856 -0.2672 -0.9626 0.0458"/>
       <body name="knob" pos="0 0 0">
         <joint name="knob_hinge" type="hinge" axis="0 0 1" range="0 1.4" stiffness="10" damping="0.05"
                springref="0" armature="0.001" solreflimit="0.002 1" solimplimit="0.95 0.99 0.001"/>
         <inertial pos="0 0 0" mass="0.1" diaginertia="2.5e-5 2.5e-5 2.5e-5"/>
         <geom name="knob" type="sphere" size="0.025" material="knob" contype="0" conaffinity="0"/>
-        <!-- a mark on the knob so that its rotation shows -->
+        <!-- marks on the knob so that its rotation shows: a band round it through the axis (seen from the side,
+             tilted 38 deg so that it stays in view over the whole range) and a bar on its front face -->
+        <geom name="knob_band" type="cylinder" size="0.0252 0.0015" zaxis="-0.6157 -0.7880 0" material="knob_mark"
+              contype="0" conaffinity="0"/>
         <geom name="knob_mark" type="box" size="0.004 0.018 0.002" pos="0 0 -0.0245" material="knob_mark"
               contype="0" conaffinity="0"/>
         <!-- the grasp pads: the gripper holds the knob through a stiff translational spring (see the header) -->

@@ -189,6 +189,11 @@ def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         parser.error(f"--every must be >= 1, got {args.every}")
     if args.fps is not None and not args.fps > 0:
         parser.error(f"--fps must be > 0, got {args.fps}")
+    from impedance_gym.rendering import MAX_FRAME_SIZE
+
+    for flag, value in (("--width", args.width), ("--height", args.height)):
+        if value is not None and not 1 <= value <= MAX_FRAME_SIZE:
+            parser.error(f"{flag} must be 1 to {MAX_FRAME_SIZE} pixels, got {value}")
     try:
         from impedance_gym.evaluation.episodes import InvalidConfigError
         from impedance_gym.evaluation.video import record_episode
@@ -319,9 +324,10 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
     rd.add_argument("--env-kwargs", default="{}", metavar="JSON",
                     help='kwargs for gymnasium.make as a JSON object, e.g. \'{"stiffness": 400}\'')  # fmt: skip
-    rd.add_argument("--width", type=int, default=None, metavar="PX", help="camera width, <= 640 (default: 480)")
-    rd.add_argument("--height", type=int, default=None, metavar="PX", help="camera height, <= 480 (default: 360)")
-    rd.add_argument("--camera", default=None, metavar="NAME", help="camera: overview (default) or side")
+    rd.add_argument("--width", type=int, default=None, metavar="PX", help="camera width, <= 4096 (default: 480)")
+    rd.add_argument("--height", type=int, default=None, metavar="PX", help="camera height, <= 4096 (default: 360)")
+    rd.add_argument("--camera", default=None, metavar="NAME",
+                    help="camera: overview (default), side; KnobTurn: knob_closeup (its default)")  # fmt: skip
     rd.add_argument("--every", type=int, default=1, metavar="N", help="write a frame every N env steps (default: 1)")
     rd.add_argument("--fps", type=float, default=None,
                     help="frames per second (default: the env's render_fps / N = real time; 50 for N=1)")  # fmt: skip

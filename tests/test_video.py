@@ -82,13 +82,48 @@ def test_cli_render(tmp_path, capsys):
     assert len(_read(out)) == 6
 
 
+@needs_gl
+def test_cli_render_800x600(tmp_path, capsys):
+    out = tmp_path / "big.mp4"
+    code = main(["render", "ButtonPress-v0", "--out", str(out), "--env-kwargs", '{"max_episode_steps": 2}',
+                 "--width", "800", "--height", "600"])  # fmt: skip
+    assert code == 0
+    assert "3 frames (1600x600)" in capsys.readouterr().out  # camera 800x600 + chart of the same size
+    assert _read(out)[0].shape == (600, 1600, 3)
+
+
+@needs_gl
+def test_knob_video_uses_the_knob_closeup_camera(tmp_path):
+    import gymnasium as gym
+
+    def first_frame(**kwargs) -> np.ndarray:
+        out = tmp_path / f"knob{len(kwargs)}.gif"
+        record_episode("KnobTurn-v0", "moving-goal", out, seed=0, env_kwargs={"max_episode_steps": 1, **kwargs},
+                       width=W, height=H)  # fmt: skip
+        return _read(out)[0][:, :W].astype(float)
+
+    def camera_frame(camera: str) -> np.ndarray:
+        env = gym.make("KnobTurn-v0", render_mode="rgb_array", width=W, height=H, camera_name=camera)
+        env.reset(seed=0)
+        frame = env.render().astype(float)
+        env.close()
+        return frame
+
+    closeup, overview = camera_frame("knob_closeup"), camera_frame("overview")
+    default = first_frame()
+    assert np.abs(default - closeup).mean() < np.abs(default - overview).mean() / 3
+    chosen = first_frame(camera_name="overview")  # the user's camera wins
+    assert np.abs(chosen - overview).mean() < np.abs(chosen - closeup).mean() / 3
+
+
 @pytest.mark.parametrize(
     "extra",
     [
         ["--env-kwargs", '{"stiffness": -5}'],  # the env's ValueError
         ["--env-kwargs", "{not json"],
         ["--env-kwargs", "[1, 2]"],
-        ["--width", "1000"],  # beyond the 640x480 offscreen buffer
+        ["--width", "5000"],  # beyond the 4096 px limit
+        ["--height", "0"],
         ["--camera", "nope"],
         ["--every", "0"],
         ["--fps", "0"],
@@ -100,7 +135,10 @@ def test_cli_render_bad_arguments_exit_2(tmp_path, capsys, extra):
     with pytest.raises(SystemExit) as exc:
         main(args)
     assert exc.value.code == 2
-    assert "impedance-gym render: error" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "impedance-gym render: error" in err
+    if extra[0] in ("--width", "--height"):
+        assert f"{extra[0]} must be 1 to 4096 pixels" in err  # the flag, not the env kwarg
     assert not (tmp_path / "x.mp4").exists()
 
 

@@ -22,6 +22,7 @@ from impedance_gym.evaluation.episodes import InvalidConfigError, make_env_and_p
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 _RENDER_KWARGS = ("render_mode", "width", "height", "camera")
+DEFAULT_CAMERAS = {"KnobTurn-v0": "knob_closeup"}  # a video's camera where the env's default one shows too little
 
 
 def _progress_spec(env, info: dict[str, Any]) -> tuple[str, str, float, float | None] | None:
@@ -162,8 +163,8 @@ def record_episode(
 ) -> dict[str, Any]:
     """Run one episode of the scripted policy and write it to ``out`` (``.mp4`` or ``.gif``).
 
-    ``width``/``height``/``camera`` are the env's render arguments (up to the 640x480 offscreen buffer; ``None``:
-    the value in ``env_kwargs``, else the env default 480x360 "overview"). A frame is written after reset,
+    ``width``/``height``/``camera`` are the env's render arguments (each side up to 4096 px; ``None``: the value in
+    ``env_kwargs``, else 480x360, the :data:`DEFAULT_CAMERAS` one or "overview"). A frame is written after reset,
     every ``every`` env steps and at the last step (so an episode that ends early on success still shows its
     end). ``fps`` defaults to the env's ``render_fps / every`` (real-time playback; 50 with ``every=1``).
     ``max_steps`` caps the episode (same as ``{"max_episode_steps": N}`` in ``env_kwargs``).
@@ -188,6 +189,8 @@ def record_episode(
     for key, value in (("width", width), ("height", height), ("camera", camera)):
         if value is not None:
             kwargs[key] = value
+    if not {"camera", "camera_name", "camera_id"} & kwargs.keys() and str(env_id).split(":")[-1] in DEFAULT_CAMERAS:
+        kwargs["camera"] = DEFAULT_CAMERAS[str(env_id).split(":")[-1]]
     if max_steps is not None:
         kwargs["max_episode_steps"] = int(max_steps)
     import imageio.v2  # noqa: F401  (fail before the env is made if the render extra is missing)
