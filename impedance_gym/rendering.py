@@ -15,8 +15,10 @@ One :class:`EnvRenderer` per env; it makes no GL context until the first :meth:`
   extra); without a display the env's constructor raises ``RuntimeError`` saying so.
 
 The camera is ``camera_name`` (alias ``camera``) or ``camera_id`` (-1: MuJoCo's free camera, placed to see
-the whole model), default ``"overview"``. The offscreen buffer (``model.vis.global_.offwidth`` /
-``offheight``) is enlarged to ``width`` x ``height`` when the frame is bigger, up to :data:`MAX_FRAME_SIZE`.
+the whole model), default ``"overview"``. Every scene has ``"overview"`` (id 0) and ``"side"`` (id 1); KnobTurn
+also ``"knob_closeup"`` (the knob and the gripper from the side, moving with the knob). The offscreen buffer
+(``model.vis.global_.offwidth`` / ``offheight``) is enlarged to ``width`` x ``height`` when the frame is bigger,
+up to :data:`MAX_FRAME_SIZE`.
 Shadows and reflections are off (software GL renders several times faster without them).
 """
 
