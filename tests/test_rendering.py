@@ -141,8 +141,7 @@ def _run_python(code: str, env: dict[str, str]) -> subprocess.CompletedProcess:
 
 
 def _headless_environ() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
-    return env
+    return {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
 
 
 @pytest.fixture(scope="module")
@@ -234,6 +233,7 @@ def test_human_mode_opens_a_window_under_xvfb(xvfb_display):
     assert "HUMAN OK" in result.stdout
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="simulates no display by unsetting DISPLAY (X11)")
 def test_human_mode_without_a_display_says_so():
     code = """
         import gymnasium as gym
