@@ -24,6 +24,7 @@ from gymnasium import spaces
 from impedance_gym.actions import ACTION_MODES, ActionMap
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES
 from impedance_gym.observations import N_COMMON_OBS, SHARED_OBSERVATION_ROWS, common_observation
+from impedance_gym.rendering import MAX_FRAME_SIZE, RENDER_MODES, EnvRenderer
 from impedance_gym.robot import READY_QPOS, load_model
 from impedance_gym.simulation import Simulation, WeldGrasp
 from impedance_gym.tasks.base import Task
@@ -46,7 +47,11 @@ COMMON_ARGUMENT_ROWS = (
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
     "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
     "the episode, not a success (no bonus), ``info['force_limit_exceeded']``; None: no limit |",
-    '| ``render_mode`` | None | None or "rgb_array" (``width``, ``height``, ``camera``) |',
+    '| ``render_mode`` | None | None, "rgb_array", "depth_array" (metres) or "human" (a MuJoCo window; needs a '
+    "display) |",
+    f"| ``width``, ``height`` | 480, 360 | frame or window size in pixels, each 1 to {MAX_FRAME_SIZE} |",
+    '| ``camera_name`` or ``camera_id`` | "overview" | a camera of the scene by name (``camera``: an alias) or '
+    "id (-1: MuJoCo's free camera); see :mod:`impedance_gym.rendering` |",
 )
 
 
@@ -67,7 +72,7 @@ def _copied(info: dict[str, Any]) -> dict[str, Any]:
 class InteractionEnv(gym.Env):
     """Shared machinery; each registered id's class names its task (``task_class``)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
     task_class: ClassVar[type[Task]]
 
     def __init__(
@@ -84,7 +89,9 @@ class InteractionEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
-        camera: str = "overview",
+        camera: str | None = None,
+        camera_name: str | None = None,
+        camera_id: int | None = None,
         **task_kwargs: Any,
     ) -> None:
         # the task's own kwargs first: an unknown kwarg is a TypeError from the task's signature
@@ -101,12 +108,8 @@ class InteractionEnv(gym.Env):
         if render_mode is not None:
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         self.render_mode = render_mode
-        self._render_size = (height, width)
-        self._camera = camera
-        self._renderer: mujoco.Renderer | None = None
 
         model = load_model(self.task.scene_file)
-        self._check_render_args(model, width, height, camera)
         tracked = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in self.task.tracked_joints]
         if min(tracked, default=0) < 0:
             raise ValueError(f"{self.task.scene_file} lacks one of the tracked joints {self.task.tracked_joints}")
@@ -117,7 +120,8 @@ class InteractionEnv(gym.Env):
         self.grasp = None if spec is None else WeldGrasp(model, self.sim.arm, spec.body, spec.site,
                                                          spec.position_tolerance, spec.angle_tolerance,
                                                          self.task.scene_file)  # fmt: skip
-        self.sim.grasped = False
+        self._renderer = EnvRenderer(model, self.sim.data, render_mode, width, height, camera_name=camera_name,
+                                     camera_id=camera_id, camera=camera)  # fmt: skip
         self.task.bind(self.sim)
         self.ready_rotation = self.sim.ready_hand_rotation()
         self.actions = ActionMap(self.action_mode, self.task.task_box,
@@ -132,15 +136,6 @@ class InteractionEnv(gym.Env):
         self._last_obs: np.ndarray | None = None
         self._last_info: dict[str, Any] | None = None
         self._episode_over = True  # until the first reset
-
-    @staticmethod
-    def _check_render_args(model: mujoco.MjModel, width: Any, height: Any, camera: Any) -> None:
-        vis = model.vis.global_
-        for name, value, limit in (("width", width, vis.offwidth), ("height", height, vis.offheight)):
-            check_int(name, value, low=1, high=int(limit))
-        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, str(camera)) < 0:
-            names = tuple(model.camera(i).name for i in range(model.ncam))
-            raise ValueError(f"camera must be one of {names}, got {camera!r}")
 
     # -- Gymnasium's MujocoEnv surface --------------------------------------------------------------
     @property
@@ -208,6 +203,8 @@ class InteractionEnv(gym.Env):
                 **{f"reward_{k}": 0.0 for k in costs}, "reward_potential": self._potential}  # fmt: skip
         self._last_info = info
         self._episode_over = False
+        if self.render_mode == "human":
+            self.render()
         return obs, _copied(info)
 
     def step(self, action):
@@ -240,6 +237,8 @@ class InteractionEnv(gym.Env):
         terminated = bool(task_info["is_success"]) or exceeded
         self._last_info = info  # a fresh dict per step (returned as it is; copied only if it is repeated)
         self._episode_over = terminated
+        if self.render_mode == "human":
+            self.render()
         return obs, float(reward), terminated, False, info
 
     def _apply_action(self, action: np.ndarray) -> None:
@@ -301,23 +300,8 @@ class InteractionEnv(gym.Env):
 
     # -- rendering --------------------------------------------------------------------------------
     def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            h, w = self._render_size
-            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self._renderer.update_scene(self.data, camera=self._camera)
-        return self._renderer.render().copy()
+        return self._renderer.render()
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
         self.sim.close()
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_renderer"] = None  # GL contexts do not pickle; a copy makes its own on first render()
-        return state

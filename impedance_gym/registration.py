@@ -81,7 +81,10 @@ def task_entry(env_or_id: Any) -> TaskEntry:
     if isinstance(env_or_id, str):
         env_id = env_or_id.split(":")[-1]
         if env_id not in _TASKS:
-            gymnasium.spec(env_or_id)  # imports "module:" prefixes; raises Gymnasium's error for unknown ids
+            try:
+                gymnasium.spec(env_or_id)  # imports the module of a "module:Id"
+            except (gymnasium.error.Error, ImportError) as exc:
+                raise ValueError(f"unknown environment {env_or_id!r}: {exc}") from None
         if env_id not in _TASKS:
             raise ValueError(f"{env_or_id!r} is not an impedance-gym task (registered: {', '.join(_TASKS)})")
         return _TASKS[env_id]

@@ -142,6 +142,8 @@ class Task:
     # the hidden environment properties: kwarg -> a representative (low, high) range (for sweeps, the
     # suite-wide tests and the docs); they are reported in info under names starting with "env_"
     property_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
+    # the camera ``impedance-gym render`` uses unless told otherwise (None: the env's default, "overview")
+    video_camera: ClassVar[str | None] = None
 
     sim: Simulation
 

@@ -148,6 +148,7 @@ class KnobTurnTask(Task):
     tracked_joints = ("knob_hinge",)  # running max of the knob angle
     progress = ProgressMetric("knob_angle", "knob angle", "deg", math.degrees(1.0), angle=True)
     property_ranges = {"stiffness": (5.0, 15.0)}
+    video_camera = "knob_closeup"  # the knob and the gripper from the side: the overview shows the knob too small
 
     def __init__(
         self,
