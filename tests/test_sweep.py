@@ -308,3 +308,16 @@ def test_journal_rows_are_json_lines(baseline):
     out1, _ = baseline
     rows = [json.loads(line) for line in (out1 / JOURNAL).read_text().splitlines()]
     assert len(rows) == N_ROWS and all("key" in r and "seed" in r for r in rows)
+
+
+def test_sweep_package_reexports_what_other_modules_import():
+    """The sweep is a package split by idea; its __init__ keeps every name the CLI, report, plots and benchmarks use."""
+    import impedance_gym.evaluation.sweep as sweep_pkg
+
+    for name in ("ParamSpec", "SweepTask", "run_sweep", "run_sweep_episode", "specs_from_tokens", "format_summary",
+                 "wilson_interval", "_column_value", "_lock_dir", "Journal", "atomic_write", "plan_sweep",
+                 "build_results", "summarize_sweep", "write_outputs", "validate_sweep", "episode_seed"):  # fmt: skip
+        assert hasattr(sweep_pkg, name), name
+    assert set(sweep_pkg.__all__) <= set(dir(sweep_pkg))
+    for module in ("grid", "episode", "journal", "executors", "tables", "driver"):
+        assert getattr(sweep_pkg, module).__name__ == f"impedance_gym.evaluation.sweep.{module}"

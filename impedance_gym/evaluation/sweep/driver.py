@@ -1,0 +1,124 @@
+"""The sweep driver: :func:`run_sweep` checks, plans, locks the folder, resumes from the journal, runs, writes."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from impedance_gym.evaluation.episodes import InvalidConfigError
+from impedance_gym.evaluation.sweep.episode import run_sweep_episode
+from impedance_gym.evaluation.sweep.executors import _run_local, _run_ray
+from impedance_gym.evaluation.sweep.grid import (
+    BACKENDS,
+    DEFAULT_POLICIES,
+    ParamSpec,
+    SweepTask,
+    plan_sweep,
+    validate_sweep,
+)
+from impedance_gym.evaluation.sweep.journal import JOURNAL, Journal, _lock_dir
+from impedance_gym.evaluation.sweep.tables import build_results, summarize_sweep, write_outputs
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did: the tables, the files, and how many episodes ran now vs were resumed."""
+
+    results: Any  # pandas.DataFrame, one row per planned episode
+    summary: Any  # pandas.DataFrame, one row per parameter point x policy
+    param_names: list[str]
+    executed: int
+    skipped: int
+    errors: int
+    files: dict[str, Path]
+
+
+def run_sweep(
+    env_id: str,
+    params: Sequence[ParamSpec],
+    out_dir: str | os.PathLike,
+    policies: Sequence[str] = DEFAULT_POLICIES,
+    episodes: int = 10,
+    seed: int = 0,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    max_episode_steps: int | None = None,
+    progress: bool = True,
+    retry_errors: bool = False,
+    plot: bool = True,
+    validate: bool = True,
+    episode_fn: Callable[[SweepTask], dict[str, Any]] = run_sweep_episode,
+) -> SweepResult:
+    """Run (or resume) a sweep and write ``results.parquet``, ``summary.csv`` and the plots to ``out_dir``.
+
+    ``workers`` defaults to ``os.cpu_count()`` (local) or, with ``ray_address``, the cluster's CPUs.
+    Rows already in ``out_dir/journal.jsonl`` are not run again (error rows neither, unless
+    ``retry_errors``). ``max_episode_steps`` caps every episode (``gymnasium.make(..., max_episode_steps=)``).
+    ``episode_fn`` (picklable, module level) replaces :func:`run_sweep_episode`, e.g. to inject failures.
+    Invalid settings raise :class:`InvalidConfigError` before any episode runs, as does a second sweep
+    started on an ``out_dir`` that a running sweep holds (``out_dir/.sweep.lock``).
+    """
+    if backend not in BACKENDS:
+        raise InvalidConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if workers is not None and int(workers) < 1:
+        raise InvalidConfigError(f"workers must be >= 1, got {workers!r}")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise InvalidConfigError("the ray backend needs ray: pip install 'impedance-gym[ray]'") from None
+    params = list(params)
+    policies = list(policies)
+    tasks = plan_sweep(env_id, params, policies, episodes, seed, env_kwargs, max_episode_steps)
+    if validate:
+        validate_sweep(env_id, params, policies, env_kwargs, max_episode_steps)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _lock_dir(out)
+    try:
+        return _run_locked(env_id, params, policies, tasks, out, workers, backend, ray_address, progress, retry_errors,
+                           plot, episode_fn)  # fmt: skip
+    finally:
+        lock.close()
+
+
+def _run_locked(env_id, params, policies, tasks, out, workers, backend, ray_address, progress, retry_errors, plot,
+                episode_fn) -> SweepResult:  # fmt: skip
+    from tqdm.auto import tqdm
+
+    journal = Journal(out / JOURNAL)
+    finished = journal.read()
+    todo = [t for t in tasks if t.key not in finished or (retry_errors and finished[t.key].get("error"))]
+    if workers is None and not (backend == "ray" and ray_address):
+        workers = os.cpu_count() or 1
+    executed = 0
+
+    def on_row(row: dict[str, Any]) -> None:
+        nonlocal executed
+        journal.append(row)
+        finished[row["key"]] = row
+        executed += 1
+
+    bar = tqdm(total=len(todo), desc=f"sweep {env_id}", unit="ep", disable=None if progress else True,
+               leave=False)  # fmt: skip
+    try:
+        if todo:
+            if backend == "local":
+                _run_local(todo, int(workers), episode_fn, on_row, bar)
+            else:
+                _run_ray(todo, workers, episode_fn, on_row, bar, ray_address)
+    finally:
+        bar.close()
+        journal.close()
+    results = build_results([finished[t.key] for t in tasks], [p.name for p in params])
+    summary = summarize_sweep(results, [p.name for p in params])
+    summary.attrs["env_id"] = env_id
+    files = write_outputs(out, results, summary, params, plot=plot)
+    return SweepResult(results=results, summary=summary, param_names=[p.name for p in params],
+                       executed=executed, skipped=len(tasks) - len(todo),
+                       errors=int(results["error"].notna().sum()), files=files)  # fmt: skip
