@@ -93,11 +93,15 @@ def _env_kwargs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> di
 
 
 def _cmd_evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.checks import check_output_file
     from impedance_gym.evaluation.episodes import InvalidConfigError, evaluate
 
     env_kwargs = _env_kwargs(args, parser)
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        if args.out is not None:
+            check_output_file(args.out, "--out")
+    except InvalidConfigError as exc:
+        parser.error(str(exc))
     progress = not args.no_progress
     try:
         results, summary = evaluate(args.env_id, args.policy, args.episodes, args.seed, env_kwargs, progress=progress)
@@ -165,6 +169,13 @@ def _verdict(rows: list[dict[str, Any]], section: str = "5.2.1") -> str:
 
 
 def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.checks import check_output_dir
+    from impedance_gym.evaluation.episodes import InvalidConfigError
+
+    try:
+        check_output_dir(args.out, "--out")
+    except InvalidConfigError as exc:
+        parser.error(str(exc))
     start = time.perf_counter()
     spec = DEMO_TASKS[args.task]
     rows, _, png = _run_demo(Path(args.out), args.seed, args.task)
@@ -190,9 +201,11 @@ def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     if args.fps is not None and not args.fps > 0:
         parser.error(f"--fps must be > 0, got {args.fps}")
     try:
+        from impedance_gym.evaluation.checks import check_output_file
         from impedance_gym.evaluation.episodes import InvalidConfigError
         from impedance_gym.evaluation.video import record_episode
 
+        check_output_file(args.out, "--out")
         result = record_episode(args.env_id, args.policy, args.out, seed=args.seed, env_kwargs=env_kwargs,
                                 width=args.width, height=args.height, camera=args.camera, every=args.every,
                                 fps=args.fps)  # fmt: skip
@@ -211,12 +224,16 @@ def _cmd_render(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _cmd_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from impedance_gym.evaluation.checks import check_output_dir
+    from impedance_gym.evaluation.episodes import InvalidConfigError
     from impedance_gym.evaluation.report import build_report
 
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1, got {args.episodes}")
     start = time.perf_counter()
-    path = build_report(args.out, episodes=args.episodes, workers=args.workers, progress=not args.no_progress)
+    try:
+        check_output_dir(args.out, "--out")
+        path = build_report(args.out, episodes=args.episodes, workers=args.workers, progress=not args.no_progress)
+    except InvalidConfigError as exc:
+        parser.error(str(exc))
     print(f"wrote {path} ({time.perf_counter() - start:.0f} s)")
     return 0
 
@@ -242,18 +259,18 @@ def _cmd_sweep(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     import sys
 
     from impedance_gym.evaluation.episodes import InvalidConfigError
-    from impedance_gym.evaluation.sweep import format_summary, run_sweep, specs_from_tokens
+    from impedance_gym.evaluation.sweep import check_outputs, format_summary, run_sweep, specs_from_tokens
 
     env_kwargs = _env_kwargs(args, parser)
-    for option, value in (("--episodes", args.episodes), ("--workers", args.workers), ("--max-steps", args.max_steps)):
-        if value is not None and value < 1:
-            parser.error(f"{option} must be >= 1, got {value}")
-    if args.ray_address and args.backend != "ray":
+    if args.ray_address is not None and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
+    if args.ray_address is not None and not args.ray_address.strip():
+        parser.error("--ray-address must be auto or HOST:PORT, got ''")
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     start = time.perf_counter()
     try:
         params = specs_from_tokens(args.sweep_tokens)
+        check_outputs(args.out, "--out")
         result = run_sweep(args.env_id, params, args.out, policies=policies, episodes=args.episodes, seed=args.seed,
                            workers=args.workers, backend=args.backend, ray_address=args.ray_address,
                            env_kwargs=env_kwargs, max_episode_steps=args.max_steps, progress=not args.no_progress,
@@ -277,7 +294,26 @@ def _cmd_sweep(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     return 0
 
 
+def _int_in(low: int, high: int | None = None):
+    """An argparse ``type``: an integer in ``[low, high]`` (errors name the option, exit code 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            bound = f">= {low}" if high is None else f"between {low} and {high:,}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return value
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from impedance_gym.evaluation.checks import MAX_EPISODES, MAX_WORKERS
+
+    episodes, seed, workers = _int_in(1, MAX_EPISODES), _int_in(0), _int_in(1, MAX_WORKERS)
     parser = argparse.ArgumentParser(
         prog="impedance-gym",
         description="Interaction tasks for a Baxter arm under fixed-stiffness impedance control with a moving goal.",
@@ -289,8 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("env_id", metavar="ENV_ID", help="environment id, e.g. ButtonPress-v0")
     ev.add_argument("--policy", choices=("moving-goal", "stationary-goal"), default="moving-goal",
                     help="scripted policy (default: moving-goal)")  # fmt: skip
-    ev.add_argument("--episodes", type=int, default=10, metavar="N", help="number of episodes (default: 10)")
-    ev.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the first episode (default: 0)")
+    ev.add_argument("--episodes", type=episodes, default=10, metavar="N", help="number of episodes (default: 10)")
+    ev.add_argument("--seed", type=seed, default=0, metavar="S", help="seed of the first episode (default: 0)")
     ev.add_argument("--env-kwargs", default="{}", metavar="JSON",
                     help='kwargs for gymnasium.make as a JSON object, e.g. \'{"stiffness": 400}\'')  # fmt: skip
     ev.add_argument("--json", action="store_true", help="print the summary as one JSON object (nothing else)")
@@ -305,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--task", choices=tuple(DEMO_TASKS), default="button",
                       help="which experiment (default: button; knob: KnobTurn-v0, door: DoorOpen-v0)")  # fmt: skip
     demo.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default: ./demo_out)")
-    demo.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
+    demo.add_argument("--seed", type=seed, default=0, metavar="S", help="episode seed (default: 0)")
     demo.set_defaults(func=_cmd_demo, subparser=demo)
 
     rd = sub.add_parser("render", help="record one episode to a video (.mp4 or .gif) with a live force chart",
@@ -316,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--policy", choices=("moving-goal", "stationary-goal"), default="moving-goal",
                     help="scripted policy (default: moving-goal)")  # fmt: skip
     rd.add_argument("--out", required=True, metavar="FILE", help="output video, FILE.mp4 or FILE.gif")
-    rd.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
+    rd.add_argument("--seed", type=seed, default=0, metavar="S", help="episode seed (default: 0)")
     rd.add_argument("--env-kwargs", default="{}", metavar="JSON",
                     help='kwargs for gymnasium.make as a JSON object, e.g. \'{"stiffness": 400}\'')  # fmt: skip
     rd.add_argument("--width", type=int, default=None, metavar="PX", help="camera width, <= 640 (default: 480)")
@@ -348,17 +384,18 @@ def build_parser() -> argparse.ArgumentParser:
                     help="space the preceding --range geometrically and plot it on a log axis")
     sw.add_argument("--policies", default="moving-goal,stationary-goal", metavar="P1,P2",
                     help="comma-separated scripted policies (default: moving-goal,stationary-goal)")
-    sw.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per point x policy (default: 10)")
-    sw.add_argument("--seed", type=int, default=0, metavar="S",
+    sw.add_argument("--episodes", type=episodes, default=10, metavar="N",
+                    help="episodes per point x policy (default: 10; at most 100,000 planned episodes in all)")
+    sw.add_argument("--seed", type=seed, default=0, metavar="S",
                     help="base seed; episode seeds hash it with the row (default: 0)")
-    sw.add_argument("--workers", type=int, default=None, metavar="N",
+    sw.add_argument("--workers", type=workers, default=None, metavar="N",
                     help="parallel episodes (default: the CPU count, or the Ray cluster's CPUs)")
     sw.add_argument("--out", default="sweep_out", metavar="DIR", help="output folder (default: ./sweep_out)")
     sw.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local process pool (default) or Ray (pip install 'impedance-gym[ray]')")
     sw.add_argument("--ray-address", metavar="ADDR", help="connect to this Ray cluster (e.g. auto); default: "
                     "start a local Ray instance")  # fmt: skip
-    sw.add_argument("--max-steps", type=int, default=None, metavar="N", help="cap every episode at N env steps")
+    sw.add_argument("--max-steps", type=_int_in(1), default=None, metavar="N", help="cap every episode at N env steps")
     sw.add_argument("--env-kwargs", default="{}", metavar="JSON", help="fixed kwargs for gymnasium.make (JSON)")
     sw.add_argument("--retry-errors", action="store_true", help="re-run journal rows that recorded an error")
     sw.add_argument("--no-plot", action="store_true", help="skip the success_vs_<param>.png figures")
@@ -369,8 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Run the thesis's experiments (button, knob, door, noise) with several seeds "
                          "and write OUT/report.md with tables and figures (resumable).")  # fmt: skip
     rep.add_argument("--out", default="reports/thesis", metavar="DIR", help="output folder (default: reports/thesis)")
-    rep.add_argument("--episodes", type=int, default=5, metavar="N", help="seeded episodes per table row (default 5)")
-    rep.add_argument("--workers", type=int, default=None, metavar="N", help="parallel episodes (default: CPU count)")
+    rep.add_argument("--episodes", type=_int_in(1, 1000), default=5, metavar="N",
+                     help="seeded episodes per table row (default 5)")
+    rep.add_argument("--workers", type=workers, default=None, metavar="N",
+                     help="parallel episodes (default: CPU count)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bars")
     rep.set_defaults(func=_cmd_report, subparser=rep)
 

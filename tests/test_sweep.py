@@ -321,3 +321,182 @@ def test_sweep_package_reexports_what_other_modules_import():
     assert set(sweep_pkg.__all__) <= set(dir(sweep_pkg))
     for module in ("grid", "episode", "journal", "executors", "tables", "driver"):
         assert getattr(sweep_pkg, module).__name__ == f"impedance_gym.evaluation.sweep.{module}"
+
+
+# -- hostile input: every argument and output checked before the first episode (issue 11, items 4, 5) ----------
+def fake_row(task: SweepTask) -> dict:
+    """A finished row without physics (the shape run_sweep_episode gives)."""
+    return {"key": task.key, "env_id": task.env_id, "policy": task.policy, **task.params, "episode": task.episode,
+            "seed": task.seed, "is_success": True, "steps": 1, "peak_force": 0.0, "max_torque_ratio": 0.0,
+            "energy": 0.0, "error": None}  # fmt: skip
+
+
+def never_runs(task: SweepTask) -> dict:
+    raise AssertionError("an episode ran although the sweep should have been refused")
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [(["--param", "stiffness", "--values", "200,[100,800]"], "mixes numbers and words or lists"),
+     (["--param", "action_mode", "--values", "goal_delta,true"], "mixes"),
+     (["--param", "stiffness", "--values", "200", "--seed", "-1"], "--seed"),
+     (["--param", "stiffness", "--values", "200", "--episodes", "99999999999999999999999"], "--episodes"),
+     (["--param", "stiffness", "--values", "200", "--episodes", "1000000000"], "--episodes"),
+     (["--param", "stiffness", "--values", "200,400", "--episodes", "60000"], "at most 100,000"),
+     (["--param", "stiffness", "--range", "1", "2", "--num", "1000000000"], "--num"),
+     (["--param", "stiffness", "--values", "200", "--workers", "100000"], "--workers"),
+     (["--param", "stiffness", "--values", "200", "--max-steps", "0"], "--max-steps"),
+     (["--param", "stiffness", "--values", "200", "--ray-address", "auto"], "needs --backend ray")],
+)  # fmt: skip
+def test_bad_sweep_arguments_exit_2_before_any_episode(capsys, tmp_path, argv, needle):
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", ENV, *argv, "--out", str(out), "--no-progress"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and "impedance-gym sweep: error" in err
+    assert not out.exists()
+
+
+def test_plan_size_is_refused_before_it_is_built():
+    with pytest.raises(InvalidConfigError, match="plans 400,000 episodes"):
+        plan_sweep(ENV, PARAMS, POLICIES, episodes=50_000)  # 4 points x 2 policies x 50,000: nothing is allocated
+    with pytest.raises(InvalidConfigError, match="at most 1,000"):
+        ParamSpec("stiffness", tuple(range(1, 1002)))
+    with pytest.raises(InvalidConfigError, match="seed"):
+        plan_sweep(ENV, PARAMS, POLICIES, episodes=1, seed=-1)
+
+
+@pytest.mark.parametrize("where", ["file", "empty", "proc", "results_is_a_dir", "journal_unwritable"])
+def test_bad_output_folder_is_refused_before_any_episode(tmp_path, capsys, where):
+    out = tmp_path / "out"
+    if where == "file":
+        out.write_text("a file, not a folder")
+    elif where == "empty":
+        out = ""
+    elif where == "proc":
+        if not os.path.isfile("/proc/version"):
+            pytest.skip("needs Linux /proc")
+        out = "/proc/version"
+    elif where == "results_is_a_dir":  # the case that used to fail only after the last episode
+        (out / RESULTS).mkdir(parents=True)
+    else:
+        if not os.path.isdir("/proc/self"):
+            pytest.skip("needs Linux /proc")
+        out.mkdir()
+        (out / JOURNAL).symlink_to("/proc/version")
+    with pytest.raises(InvalidConfigError, match="out_dir"):
+        sweep(out, episode_fn=never_runs)
+    with pytest.raises(SystemExit) as exc:
+        main([*CLI_ARGS, "--out", str(out)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+
+
+def test_mixed_kinds_that_pass_param_spec_still_fail_before_running(tmp_path):
+    """The table check builds and serialises the tables of the plan before any episode (here: a list
+    next to a word is fine as text; a dict parameter value is not)."""
+    from impedance_gym.evaluation.sweep import check_table
+
+    ok = [ParamSpec("stiffness", (200.0,)), ParamSpec("button_pos_range", ([0.0, 0.0, 0.0], "default"))]
+    tasks = plan_sweep(ENV, ok, ["moving-goal"], 1)
+    check_table([{"key": t.key, "env_id": ENV, "policy": t.policy, "stiffness": 200.0,
+                  "button_pos_range": json.dumps(t.params["button_pos_range"]), "episode": 0, "seed": t.seed,
+                  "error": "x"} for t in tasks], ["stiffness", "button_pos_range"])  # fmt: skip
+    with pytest.raises(InvalidConfigError, match="one results table"):
+        check_table([{"key": "a", "env_id": ENV, "policy": "moving-goal", "p": 1.0, "episode": 0, "seed": 0,
+                      "error": "x"}, {"key": "b", "env_id": ENV, "policy": "moving-goal", "p": {"a": 1},
+                                      "episode": 0, "seed": 0, "error": "x"}], ["p"])  # fmt: skip
+
+
+def test_more_workers_than_cpus_warns(tmp_path, capsys, monkeypatch):
+    from impedance_gym.evaluation import checks
+
+    monkeypatch.setattr(checks, "_WARNED", set())
+    cpus = checks.cpu_count()
+    result = run_sweep(ENV, [ParamSpec("stiffness", (200.0,))], tmp_path, policies=["moving-goal"], episodes=1,
+                       workers=cpus + 1, progress=False, plot=False, validate=False, episode_fn=fake_row)  # fmt: skip
+    assert result.executed == 1
+    assert f"{cpus + 1} workers on {cpus} CPUs" in capsys.readouterr().err
+
+
+# -- journal trust (issue 11, item 9) --------------------------------------------------------------------------
+def test_resume_key_covers_package_version_and_controller_backend(monkeypatch):
+    import impedance_gym
+    import impedance_gym.jit
+
+    keys = {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    assert all(impedance_gym.__version__ in k for k in keys)
+    monkeypatch.setattr(impedance_gym, "__version__", "99.0.0")
+    assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    monkeypatch.undo()
+    monkeypatch.setattr(impedance_gym.jit, "HAVE_NUMBA", not impedance_gym.jit.HAVE_NUMBA)  # the default backend
+    assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    monkeypatch.undo()
+    numpy_keys = {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, 1, env_kwargs={"controller_backend": "numpy"})}
+    assert '"controller_backend":"numpy"' in next(iter(numpy_keys))
+    # the seeds do not change: the same command gives the same episodes whatever the code identity
+    assert [t.seed for t in plan_sweep(ENV, PARAMS, POLICIES, 1)] == [t.seed for t in plan_sweep(
+        ENV, PARAMS, POLICIES, 1, env_kwargs={"controller_backend": "numpy"})]  # fmt: skip
+
+
+def test_a_journal_of_another_version_is_not_reused(baseline, tmp_path, capsys, monkeypatch):
+    import impedance_gym
+
+    out1, _ = baseline
+    out = tmp_path / "upgraded"
+    shutil.copytree(out1, out)
+    monkeypatch.setattr(impedance_gym, "__version__", "99.0.0")
+    result = sweep(out, episode_fn=fake_row, plot=False)
+    assert result.executed == N_ROWS and result.skipped == 0  # nothing mixed in from 0.x rows
+    assert f"{N_ROWS} row(s) belong to another sweep, package version" in capsys.readouterr().err
+
+
+def test_tampered_journal_rows_are_rejected_and_run_again(baseline, tmp_path, capsys):
+    out1, result1 = baseline
+    out = tmp_path / "tampered"
+    shutil.copytree(out1, out)
+    lines = (out / JOURNAL).read_text().splitlines()
+    edits = {2: ("peak_force", "abc"), 5: ("is_success", "yes"), 9: ("seed", 123), 12: ("stiffness", 5000.0),
+             13: ("steps", 1.5)}  # fmt: skip
+    for index, (column, value) in edits.items():
+        row = json.loads(lines[index])
+        row[column] = value  # the key stays valid: only the content is forged
+        lines[index] = json.dumps(row)
+    (out / JOURNAL).write_text("\n".join(lines) + "\n")
+    result = sweep(out, workers=1, plot=False)
+    assert result.executed == len(edits) and result.skipped == N_ROWS - len(edits)
+    err = capsys.readouterr().err
+    assert f"{len(edits)} row(s) are not trusted" in err
+    assert "line 3: 'peak_force' is 'abc' (str), expected a number" in err
+    assert "line 6: 'is_success' is 'yes' (str)" in err and "line 10: 'seed' is 123" in err
+    pd.testing.assert_frame_equal(result.results, result1.results)  # the forged values never reach the table
+    assert sweep(out, workers=1, plot=False).executed == 0  # the re-run rows (appended, last wins) are trusted
+
+
+def test_check_row_accepts_real_and_error_rows(baseline):
+    from impedance_gym.evaluation.sweep import Journal, check_row
+
+    out1, _ = baseline
+    rows = Journal(out1 / JOURNAL).read()
+    tasks = plan_sweep(ENV, PARAMS, POLICIES, episodes=2, seed=7, max_episode_steps=STEPS)
+    assert all(check_row(rows[t.key], t) is None for t in tasks)
+    task = tasks[0]
+    assert check_row({"key": task.key, "env_id": ENV, "policy": task.policy, **task.params, "episode": 0,
+                      "seed": task.seed, "error": "RuntimeError: x"}, task) is None  # fmt: skip
+    assert "expected text or null" in check_row({**rows[task.key], "error": 3}, task)
+    assert "a number or a flag" in check_row({**rows[task.key], "button_travel": [1, 2]}, task)
+
+
+def test_stale_plots_are_removed_from_a_reused_folder(baseline, tmp_path):
+    out1, _ = baseline
+    out = tmp_path / "reused"
+    shutil.copytree(out1, out)
+    (out / "success_vs_damping.png").write_bytes(b"\x89PNG from an older sweep over damping")
+    result = sweep(out)
+    assert result.executed == 0
+    assert sorted(p.name for p in out.glob("success_vs_*.png")) == ["success_vs_ft_noise_std.png",
+                                                                    "success_vs_stiffness.png"]  # fmt: skip
+    sweep(out, plot=False)  # no figures this time: the old ones no longer match the tables
+    assert not list(out.glob("success_vs_*.png"))

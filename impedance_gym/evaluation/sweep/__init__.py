@@ -93,7 +93,7 @@ every public name (and the few private helpers other modules use) is re-exported
 
 from __future__ import annotations
 
-from impedance_gym.evaluation.sweep.driver import SweepResult, run_sweep
+from impedance_gym.evaluation.sweep.driver import SweepResult, check_outputs, run_sweep
 from impedance_gym.evaluation.sweep.episode import TRACK_MAX, _column_value, run_sweep_episode
 from impedance_gym.evaluation.sweep.grid import (
     BACKENDS,
@@ -103,6 +103,7 @@ from impedance_gym.evaluation.sweep.grid import (
     RESERVED,
     ParamSpec,
     SweepTask,
+    code_identity,
     episode_seed,
     expand_grid,
     parse_values,
@@ -111,12 +112,13 @@ from impedance_gym.evaluation.sweep.grid import (
     validate_sweep,
     value_range,
 )
-from impedance_gym.evaluation.sweep.journal import JOURNAL, Journal, _lock_dir, atomic_write
+from impedance_gym.evaluation.sweep.journal import JOURNAL, Journal, _lock_dir, atomic_write, check_row
 from impedance_gym.evaluation.sweep.tables import (
     RESULTS,
     SUMMARY,
     Z_95,
     build_results,
+    check_table,
     format_summary,
     summarize_sweep,
     wilson_interval,
@@ -126,7 +128,8 @@ from impedance_gym.evaluation.sweep.tables import (
 __all__ = [
     "BACKENDS", "DEFAULT_POLICIES", "JOURNAL", "LEADING_COLUMNS", "METRIC_COLUMNS", "RESERVED", "RESULTS",
     "SUMMARY", "TRACK_MAX", "Z_95", "Journal", "ParamSpec", "SweepResult", "SweepTask", "atomic_write",
-    "build_results", "episode_seed", "expand_grid", "format_summary", "parse_values", "plan_sweep",
-    "run_sweep", "run_sweep_episode", "specs_from_tokens", "summarize_sweep", "validate_sweep", "value_range",
-    "wilson_interval", "write_outputs", "_column_value", "_lock_dir",
+    "build_results", "check_outputs", "check_row", "check_table", "code_identity", "episode_seed", "expand_grid",
+    "format_summary", "parse_values", "plan_sweep", "run_sweep", "run_sweep_episode", "specs_from_tokens",
+    "summarize_sweep", "validate_sweep", "value_range", "wilson_interval", "write_outputs", "_column_value",
+    "_lock_dir",
 ]  # fmt: skip

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
+import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -108,7 +111,30 @@ def _error_row(task: SweepTask, error: str) -> dict[str, Any]:
             "error": error}  # fmt: skip
 
 
-def _worker_init() -> None:
+PARENT_POLL_S = 1.0  # how often a local worker checks that its driver is alive
+
+
+def _exit_with_parent(driver_pid: int, interval: float = PARENT_POLL_S) -> None:
+    """Start a daemon thread that ends this worker process once ``driver_pid`` is no longer its parent.
+
+    A driver killed by SIGKILL or SIGTERM runs no clean-up, and its pool workers (blocked on the call queue
+    or in an episode) would live on, reparented to init. Polling ``os.getppid()`` works on every POSIX
+    system; Linux's ``prctl(PR_SET_PDEATHSIG)`` is not used as it fires when the *thread* that started the
+    worker ends, not the process. On Windows a worker whose pipe to its driver breaks exits by itself.
+    """
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(interval)
+        os._exit(1)
+
+    if os.name == "posix":
+        threading.Thread(target=watch, name="impedance-gym-parent-watch", daemon=True).start()
+
+
+def _worker_init(driver_pid: int | None = None) -> None:
     # Ctrl-C goes to the whole process group: the driver handles it, the workers finish or get cancelled
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if driver_pid is not None:
+        _exit_with_parent(driver_pid)
     import impedance_gym  # noqa: F401  (registers the ids, loads the compiled kernels once per worker)

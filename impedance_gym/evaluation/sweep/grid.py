@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from impedance_gym.evaluation.checks import MAX_EPISODES, MAX_VALUES, check_count
 from impedance_gym.evaluation.episodes import InvalidConfigError, make_env_and_policy
 
 BACKENDS = ("local", "ray")
@@ -39,6 +40,12 @@ class ParamSpec:
             raise InvalidConfigError(f"parameter name {self.name!r} clashes with a result column")
         if not self.values:
             raise InvalidConfigError(f"parameter {self.name!r} has no values")
+        if len(self.values) > MAX_VALUES:
+            raise InvalidConfigError(f"parameter {self.name!r} has {len(self.values):,} values, at most {MAX_VALUES:,}")
+        kinds = {_value_kind(v) for v in self.values} - {"null"}
+        if len(kinds) > 1:
+            raise InvalidConfigError(f"parameter {self.name!r} mixes {' and '.join(sorted(kinds))} in "
+                                     f"{list(self.values)}: its table column needs one kind of value")  # fmt: skip
         if len({_canonical_json(_canonical(v)) for v in self.values}) != len(self.values):
             raise InvalidConfigError(f"parameter {self.name!r} has repeated values: {list(self.values)}")
         if self.log and not all(_is_number(v) and v > 0 for v in self.values):
@@ -47,6 +54,17 @@ class ParamSpec:
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _value_kind(value: Any) -> str:
+    """What a value becomes in the results table: a number, a flag, or text (words; lists as JSON text)."""
+    if value is None:
+        return "null"
+    if isinstance(value, (bool, np.bool_)):
+        return "flags"
+    if _is_number(value):
+        return "numbers"
+    return "words or lists"
 
 
 def _split_top_level(text: str) -> list[str]:
@@ -90,9 +108,8 @@ def parse_values(text: str) -> list[Any]:
 
 def value_range(low: float, high: float, num: int, log: bool = False) -> list[float]:
     """``num`` values from ``low`` to ``high`` (both included), evenly or (``log``) geometrically spaced."""
-    low, high, num = float(low), float(high), int(num)
-    if num < 1:
-        raise InvalidConfigError(f"--num must be >= 1, got {num}")
+    low, high = float(low), float(high)
+    num = check_count(num, "--num", MAX_VALUES)
     if not (math.isfinite(low) and math.isfinite(high)):
         raise InvalidConfigError(f"--range needs finite numbers, got {low} {high}")
     if num > 1 and low == high:
@@ -212,6 +229,16 @@ class SweepTask:
         return kwargs
 
 
+def code_identity(kwargs: dict[str, Any]) -> dict[str, str]:
+    """What else decides a row's numbers, part of its journal key: the package version and the controller
+    backend (the ``controller_backend`` kwarg, else the default: numba where installed, numpy otherwise)."""
+    from impedance_gym import __version__
+    from impedance_gym.jit import HAVE_NUMBA
+
+    backend = kwargs.get("controller_backend") or ("numba" if HAVE_NUMBA else "numpy")
+    return {"version": __version__, "controller_backend": str(backend)}
+
+
 def plan_sweep(
     env_id: str,
     params: Sequence[ParamSpec],
@@ -222,12 +249,16 @@ def plan_sweep(
     max_episode_steps: int | None = None,
 ) -> list[SweepTask]:
     """Every episode of the sweep, in table order (parameter point, then policy, then episode)."""
-    if int(episodes) < 1:
-        raise InvalidConfigError(f"episodes must be >= 1, got {episodes!r}")
-    if max_episode_steps is not None and int(max_episode_steps) < 1:
-        raise InvalidConfigError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+    episodes = check_count(episodes, "episodes", MAX_EPISODES)
+    seed = check_count(seed, "seed", 2**63 - 1, low=0)
+    if max_episode_steps is not None:
+        max_episode_steps = check_count(max_episode_steps, "max_episode_steps", 10**9)
     if not policies or len(set(policies)) != len(policies):
         raise InvalidConfigError(f"policies must be a non-empty list without repeats, got {list(policies)}")
+    rows = math.prod(len(p.values) for p in params) * len(policies) * episodes  # before anything is built
+    if rows > MAX_EPISODES:
+        raise InvalidConfigError(f"the sweep plans {rows:,} episodes (points x policies x episodes), at most "
+                                 f"{MAX_EPISODES:,}: split it over several --out folders")  # fmt: skip
     env_kwargs = dict(env_kwargs or {})
     clash = sorted(set(env_kwargs) & {p.name for p in params})
     if clash:
@@ -235,11 +266,12 @@ def plan_sweep(
     tasks = []
     fixed = _canonical({k: _canonical(v) for k, v in env_kwargs.items()})
     for point in expand_grid(params):
+        code = code_identity({**env_kwargs, **point})
         for policy in policies:
             for i in range(int(episodes)):
                 s = episode_seed(seed, env_id, policy, point, i)
                 canon = sorted((k, _canonical(v)) for k, v in point.items())
-                key = _canonical_json([env_id, policy, canon, i, int(seed), fixed, max_episode_steps])
+                key = _canonical_json([env_id, policy, canon, i, int(seed), fixed, max_episode_steps, code])
                 tasks.append(SweepTask(env_id, policy, dict(point), i, s, key, env_kwargs, max_episode_steps))
     return tasks
 

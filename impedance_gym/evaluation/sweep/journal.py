@@ -1,4 +1,11 @@
-"""The sweep's journal (append-only JSON lines, fsynced), atomic file writes and the output-folder lock."""
+"""The sweep's journal (append-only JSON lines, fsynced), its row checks, atomic file writes and the folder lock.
+
+A journal row is trusted for a resume only if :func:`check_row` finds nothing wrong with it: its key is the
+planned episode's (which covers the package version and controller backend), its env, policy, parameters,
+episode and seed are that episode's, and every column has the type the table expects (``is_success`` a
+flag, ``steps`` an integer, metrics numbers, ``error`` text or null). A row that fails is reported with its
+line number and the episode runs again.
+"""
 
 from __future__ import annotations
 
@@ -11,8 +18,57 @@ from typing import Any
 import numpy as np
 
 from impedance_gym.evaluation.episodes import InvalidConfigError
+from impedance_gym.evaluation.sweep.episode import _column_value
+from impedance_gym.evaluation.sweep.grid import SweepTask, _canonical, _canonical_json, _is_number
 
 JOURNAL = "journal.jsonl"
+# column -> what it must hold when the row has no error (absent or null is fine; NaN is a number)
+_FLAGS = ("is_success", "torque_saturated", "unstable")
+_INTEGERS = ("steps",)
+_NUMBERS = ("time_to_success", "peak_force", "max_torque_ratio", "energy", "return", "env_stiffness")
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    return f"{text[:40]}... ({type(value).__name__})" if len(text) > 40 else f"{text} ({type(value).__name__})"
+
+
+def _same(a: Any, b: Any) -> bool:
+    return _canonical_json(_canonical(a)) == _canonical_json(_canonical(b))
+
+
+def check_row(row: dict[str, Any], task: SweepTask) -> str | None:
+    """Why the journal row ``row`` cannot stand for the planned episode ``task`` (None: it can)."""
+    for column, expected in (("env_id", task.env_id), ("policy", task.policy)):
+        if row.get(column) != expected:
+            return f"{column!r} is {_describe(row.get(column))}, the planned episode has {expected!r}"
+    for column, expected in (("episode", task.episode), ("seed", task.seed)):
+        value = row.get(column)
+        if not (isinstance(value, int) and not isinstance(value, bool) and value == expected):
+            return f"{column!r} is {_describe(value)}, the planned episode has {expected!r}"
+    for name, value in task.params.items():
+        if name not in row or not _same(row[name], _column_value(value)):
+            return f"parameter {name!r} is {_describe(row.get(name))}, the planned episode has {value!r}"
+    error = row.get("error")
+    if error is not None:
+        return None if isinstance(error, str) else f"'error' is {_describe(error)}, expected text or null"
+    if not isinstance(row.get("is_success"), bool):
+        return f"'is_success' is {_describe(row.get('is_success'))}, expected true or false"
+    fixed = {"key", "env_id", "policy", "episode", "seed", "error", *task.params}
+    for column, value in row.items():
+        if column in fixed or value is None:
+            continue
+        if column in _FLAGS:
+            ok, want = isinstance(value, bool), "true or false"
+        elif column in _INTEGERS:
+            ok, want = isinstance(value, int) and not isinstance(value, bool) and value >= 0, "an integer >= 0"
+        elif column in _NUMBERS:
+            ok, want = _is_number(value), "a number"
+        else:  # task metrics (info entries at the last step, their maxima) are numbers or flags
+            ok, want = _is_number(value) or isinstance(value, bool), "a number or a flag"
+        if not ok:
+            return f"{column!r} is {_describe(value)}, expected {want}"
+    return None
 
 
 class Journal:
@@ -21,20 +77,23 @@ class Journal:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self._fh = None
+        self.lines: dict[str, int] = {}  # key -> line number (1-based) of the row read() returned
 
     def read(self) -> dict[str, dict[str, Any]]:
         """Finished rows by key (the last one wins); a torn or corrupt line is skipped."""
         rows: dict[str, dict[str, Any]] = {}
+        self.lines = {}
         if not self.path.exists():
             return rows
         with self.path.open("rb") as fh:
-            for line in fh:
+            for number, line in enumerate(fh, start=1):
                 try:
                     row = json.loads(line)
-                except (json.JSONDecodeError, UnicodeDecodeError):
+                except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
                     continue
                 if isinstance(row, dict) and isinstance(row.get("key"), str):
                     rows[row["key"]] = row
+                    self.lines[row["key"]] = number
         return rows
 
     def append(self, row: dict[str, Any]) -> None:

@@ -111,8 +111,28 @@ def format_summary(summary, param_names: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+def check_table(rows: Iterable[dict[str, Any]], param_names: Sequence[str]) -> None:
+    """Build and serialise (in memory) the tables of ``rows`` (one error row per point and policy will do):
+    values that cannot share a parquet column fail here, before any episode, not after the last one."""
+    import io
+
+    from impedance_gym.evaluation.episodes import InvalidConfigError
+
+    try:
+        results = build_results(rows, param_names)
+        results.to_parquet(io.BytesIO(), index=False)
+        summarize_sweep(results, param_names).to_csv(io.StringIO(), index=False)
+    except Exception as exc:  # noqa: BLE001 -- pyarrow's ArrowInvalid / ArrowTypeError, pandas' errors
+        raise InvalidConfigError(f"the swept values do not fit one results table ({type(exc).__name__}: {exc}); "
+                                 "give each --param one kind of value (numbers, true/false, or words and lists)"
+                                 ) from None  # fmt: skip
+
+
 def write_outputs(out: Path, results, summary, params: Sequence[ParamSpec], plot: bool = True) -> dict[str, Path]:
-    """results.parquet, summary.csv and (``plot``) success_vs_<param>.png, each written atomically."""
+    """results.parquet, summary.csv and (``plot``) success_vs_<param>.png, each written atomically.
+
+    A ``success_vs_*.png`` left in ``out`` by an earlier sweep over other parameters (or by this one, run
+    again with ``plot=False``) is removed: every figure in the folder shows the tables beside it."""
     files = {
         "results": atomic_write(out / RESULTS, lambda p: results.to_parquet(p, index=False)),
         "summary": atomic_write(out / SUMMARY, lambda p: summary.to_csv(p, index=False)),
@@ -123,4 +143,8 @@ def write_outputs(out: Path, results, summary, params: Sequence[ParamSpec], plot
         for spec in params:
             path = out / f"success_vs_{spec.name}.png"
             files[f"plot_{spec.name}"] = atomic_write(path, lambda p, s=spec: success_plot(summary, params, s, p))
+    written = {path.name for path in files.values()}
+    for stale in sorted(out.glob("success_vs_*.png")):
+        if stale.name not in written:
+            stale.unlink()
     return files
