@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -500,3 +501,186 @@ def test_stale_plots_are_removed_from_a_reused_folder(baseline, tmp_path):
                                                                     "success_vs_stiffness.png"]  # fmt: skip
     sweep(out, plot=False)  # no figures this time: the old ones no longer match the tables
     assert not list(out.glob("success_vs_*.png"))
+
+
+# -- no orphans, nothing exposed (issue 11, items 1-3) ---------------------------------------------------------
+def sleepy_episode(task: SweepTask) -> dict:
+    """Records this worker's pid in $IMPEDANCE_GYM_TEST_PIDS, then blocks (an episode that never ends)."""
+    import time
+
+    (Path(os.environ["IMPEDANCE_GYM_TEST_PIDS"]) / str(os.getpid())).touch()
+    time.sleep(300)
+    return fake_row(task)
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (an orphan's zombie waits for whoever adopted it)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+ORPHAN_DRIVER = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from test_sweep import ENV, PARAMS, POLICIES, sleepy_episode
+from impedance_gym.evaluation.sweep import run_sweep
+run_sweep(ENV, PARAMS, sys.argv[2], policies=POLICIES, episodes=1, workers=2, progress=False, plot=False,
+          validate=False, episode_fn=sleepy_episode)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads process states from Linux /proc")
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_local_workers_exit_within_10_s_of_their_drivers_death(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pids_dir = tmp_path / "pids"
+    pids_dir.mkdir()
+    env = {**os.environ, "IMPEDANCE_GYM_TEST_PIDS": str(pids_dir)}
+    driver = subprocess.Popen([sys.executable, "-c", ORPHAN_DRIVER, os.path.dirname(__file__), str(tmp_path / "o")],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 240  # start-up of the driver and two spawned workers on a busy machine
+        while len(workers) < 2 and time.monotonic() < deadline and driver.poll() is None:
+            time.sleep(0.2)
+            workers = [int(p.name) for p in pids_dir.iterdir()]
+        assert len(workers) == 2, "the two workers never started their episodes"
+        assert all(_alive(pid) for pid in workers)
+        driver.send_signal(getattr(signal, sig))
+        driver.wait(timeout=30)
+        killed = time.monotonic()
+        while any(_alive(pid) for pid in workers) and time.monotonic() - killed < 10:  # the issue's bound
+            time.sleep(0.1)
+        left = [pid for pid in workers if _alive(pid)]
+        assert not left, f"workers {left} outlived their driver (killed by {sig}) by 10 s"
+        print(f"workers exited {time.monotonic() - killed:.1f} s after {sig} of their driver")
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+        for pid in workers:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _ray_process_tree(root: int) -> dict[int, str]:
+    """pid -> command name of ``root`` and all its descendants (from /proc)."""
+    parents, names = {}, {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    head, tail = fh.read().rsplit(")", 1)
+            except OSError:
+                continue
+            parents[int(entry)] = int(tail.split()[1])
+            names[int(entry)] = head.split("(", 1)[1]
+    tree, grew = {root}, True
+    while grew:
+        children = {pid for pid, ppid in parents.items() if ppid in tree} - tree
+        tree |= children
+        grew = bool(children)
+    return {pid: names.get(pid, "?") for pid in tree}
+
+
+def listeners_episode(task: SweepTask) -> dict:
+    """Runs ``ss -ltnp`` inside a Ray worker while the sweep's Ray instance is up and records every TCP
+    listener of the driver's process tree (gcs_server, raylet, agents, workers) in $IMPEDANCE_GYM_TEST_SS."""
+    import re
+    import subprocess
+
+    tree = _ray_process_tree(int(os.environ["IMPEDANCE_GYM_TEST_DRIVER"]))
+    listing = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout
+    found = []
+    for line in listing.splitlines():
+        pids = {int(p) for p in re.findall(r"pid=(\d+)", line)} & set(tree)
+        if pids:
+            found.append({"local": line.split()[3], "process": tree[min(pids)]})
+    (Path(os.environ["IMPEDANCE_GYM_TEST_SS"]) / f"{task.seed}.json").write_text(json.dumps(found))
+    return fake_row(task)
+
+
+def _is_loopback(local: str) -> bool:
+    host = local.rsplit(":", 1)[0].strip("[]")
+    return host in ("127.0.0.1", "::1", "::ffff:127.0.0.1") or host.startswith("127.")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("ss") is None, reason="needs ss (iproute2)")
+def test_private_ray_instance_listens_on_loopback_only(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    ss_dir = tmp_path / "ss"
+    ss_dir.mkdir()
+    monkeypatch.setenv("IMPEDANCE_GYM_TEST_SS", str(ss_dir))  # Ray's workers inherit the driver's environment
+    monkeypatch.setenv("IMPEDANCE_GYM_TEST_DRIVER", str(os.getpid()))
+    # Ray's workers import this module to unpickle listeners_episode
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [os.path.dirname(__file__),
+                                                                    os.environ.get("PYTHONPATH")])))  # fmt: skip
+    result = run_sweep(ENV, [ParamSpec("stiffness", (200.0, 400.0))], tmp_path / "out", policies=["moving-goal"],
+                       episodes=1, workers=2, backend="ray", progress=False, plot=False, validate=False,
+                       episode_fn=listeners_episode)  # fmt: skip
+    assert result.executed == 2 and result.errors == 0, result.results["error"].tolist()
+    seen = [item for path in ss_dir.iterdir() for item in json.loads(path.read_text())]
+    processes = {item["process"] for item in seen}
+    assert {"gcs_server", "raylet"} <= processes, processes  # the check saw Ray's services, it is not vacuous
+    exposed = sorted({f"{item['local']} ({item['process']})" for item in seen if not _is_loopback(item["local"])})
+    assert not exposed, f"the private Ray instance listens beyond loopback: {exposed}"
+    assert "listens beyond loopback" not in capsys.readouterr().err  # and the sweep's own check agrees
+    print(f"{len({i['local'] for i in seen})} Ray listeners, all on loopback: {sorted({i['local'] for i in seen})}")
+
+
+def _cli(*argv: str):
+    import subprocess
+    import sys
+    import time
+
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "impedance_gym.cli", *argv], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    return proc, time.monotonic() - start
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("server", ["refused", "silent-tcp", "grpc-not-ray", "not-an-address"])
+def test_bad_ray_address_is_an_error_within_30_s(tmp_path, server):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    import socket
+
+    listener = grpc_server = None
+    if server == "refused":
+        address = "127.0.0.1:1"
+    elif server == "silent-tcp":  # accepts connections, never answers
+        listener = socket.create_server(("127.0.0.1", 0))
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+    elif server == "grpc-not-ray":  # speaks gRPC but is no Ray cluster: ray.init would retry for minutes
+        from concurrent import futures
+
+        import grpc  # a dependency of ray
+
+        grpc_server = grpc.server(futures.ThreadPoolExecutor(max_workers=1))
+        address = f"127.0.0.1:{grpc_server.add_insecure_port('127.0.0.1:0')}"
+        grpc_server.start()
+    else:
+        address = "no-port-here:"
+    try:
+        proc, seconds = _cli("sweep", ENV, "--param", "stiffness", "--values", "200", "--episodes", "1",
+                             "--backend", "ray", "--ray-address", address, "--out", str(tmp_path / "o"),
+                             "--no-progress")  # fmt: skip
+    finally:
+        if listener is not None:
+            listener.close()
+        if grpc_server is not None:
+            grpc_server.stop(0)
+    last = proc.stderr.strip().splitlines()[-1]
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert last.startswith("impedance-gym sweep: error: --ray-address"), last
+    assert seconds < 30, f"{seconds:.1f} s"  # the issue's bound
+    assert not (tmp_path / "o").exists()  # Ray is reached before the output folder is touched
+    print(f"{server}: exit 2 after {seconds:.1f} s: {last}")
