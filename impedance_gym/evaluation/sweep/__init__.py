@@ -12,19 +12,26 @@ API: :func:`parse_values`, :func:`value_range`, :class:`ParamSpec`, :func:`expan
 Every env kwarg the task validates can be swept (``stiffness``, ``damping``, ``ft_noise_std``, ``joint_noise_std``,
 ``friction``, ``door_pos_range``, ...): values are numbers, ``[x,y,z]`` lists or words, and every grid point is
 built once (env made and closed) before any episode runs, so a bad value fails at once with the env's message.
+Also checked before the first episode: one kind of value per parameter (numbers, true/false, or words and
+lists: a column of the parquet table), the plan's size (at most ``checks.MAX_EPISODES`` planned episodes,
+``checks.MAX_VALUES`` values per parameter, ``checks.MAX_WORKERS`` workers; more workers than CPUs warns), and
+that ``out_dir`` and the journal and tables in it can be written (:func:`check_outputs`).
 Ctrl-C stops the sweep at once (the episodes in flight are dropped, the journal keeps the rest); a folder is
 locked (``.sweep.lock``) while a sweep writes it. Parallelism: ``--backend local`` is a ``spawn`` process pool
-(``--workers``, default ``os.cpu_count()``), one fresh env per episode; a worker process that dies (segfault,
-OOM kill) is replaced, the episodes it may have held are re-run one by one and the one that kills its worker
-again gets an error row.
+(``--workers``, default: the CPUs this process may use), one fresh env per episode; a worker process that dies
+(segfault, OOM kill) is replaced, the episodes it may have held are re-run one by one and the one that kills its
+worker again gets an error row. Each worker watches its driver and exits within about a second of the driver's
+death, whatever killed it (SIGKILL and SIGTERM run no clean-up in the driver).
 
 Outputs (in ``out_dir``)
 ------------------------
 * ``journal.jsonl``: append-only, one JSON row per finished episode, flushed and fsynced as each episode
   finishes (written by the driving process only). A killed sweep loses at most the episodes in flight; a
   re-run of the same command skips every row already in the journal (rows are identified by a key over
-  env id, policy, parameter point, episode index, base seed, fixed env kwargs and the step cap). A torn last
-  line (a kill mid-write) is ignored.
+  env id, policy, parameter point, episode index, base seed, fixed env kwargs, the step cap, the package
+  version and the controller backend: rows of another version or backend are reported and not reused). A
+  torn last line (a kill mid-write) is ignored; a row whose identity or column types are wrong
+  (:func:`check_row`) is reported with its line number and its episode runs again.
 * ``results.parquet``: one row per episode of the planned sweep, rebuilt from the journal at the end:
   ``env_id``, ``policy``, one column per swept parameter, ``episode``, ``seed``, ``is_success``,
   ``time_to_success`` (s, simulated; NaN if never), ``steps`` (episode length), ``peak_force`` (N),
@@ -40,7 +47,8 @@ Outputs (in ``out_dir``)
   ``max_peak_force``, ``max_torque_ratio``, ``mean_energy``, ``mean_time_to_success``, ``errors``.
 * ``success_vs_<param>.png`` for every swept parameter: success rate with its 95 % interval vs the
   parameter (one curve per policy, and per value of the other parameters when there are few), log x for a
-  ``log`` parameter; a second panel with the mean peak force.
+  ``log`` parameter; a second panel with the mean peak force. Figures an earlier sweep left in ``out_dir``
+  (other parameters, or ``--no-plot`` this time) are removed, so every figure matches the tables.
 
 Every file is written to a temporary file in ``out_dir`` and moved into place with ``os.replace``: a reader
 never sees a truncated file.
@@ -76,8 +84,10 @@ and run the sweep from any node of the cluster (the head, usually)::
         --param friction --values 0,0.5,1 --episodes 100 --out door_sweep \
         --backend ray --ray-address auto
 
-``--ray-address auto`` connects to the cluster this node belongs to (or pass ``HEAD_IP:6379``); without
-``--ray-address`` the sweep starts a private local Ray instance with ``--workers`` CPUs. With a cluster,
+``--ray-address auto`` connects to the cluster this node belongs to (or pass ``HEAD_IP:6379``); a HOST:PORT
+that does not answer gRPC within 5 s, or a connection not made within 15 s, is an error. Without
+``--ray-address`` the sweep starts a private local Ray instance with ``--workers`` CPUs, every service bound to
+127.0.0.1 (a listener elsewhere, should a Ray version open one, is named in a warning). With a cluster,
 ``--workers`` (default: the cluster's CPU count) bounds the episodes in flight; each episode takes one CPU.
 The driver writes ``--out`` on its own disk; episodes give the same rows as with ``--backend local``. An
 interrupted run (Ctrl-C, a lost driver) resumes from ``--out/journal.jsonl`` when the same command is run
