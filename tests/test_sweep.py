@@ -684,3 +684,27 @@ def test_bad_ray_address_is_an_error_within_30_s(tmp_path, server):
     assert seconds < 30, f"{seconds:.1f} s"  # the issue's bound
     assert not (tmp_path / "o").exists()  # Ray is reached before the output folder is touched
     print(f"{server}: exit 2 after {seconds:.1f} s: {last}")
+
+
+def test_private_ray_start_asks_for_loopback_and_names_any_exposed_port(monkeypatch, capsys):
+    """Without starting Ray: the private instance is asked for 127.0.0.1 (with Ray's switch that keeps it
+    loopback set while its processes start), and a listener found beyond loopback is named at start."""
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    from impedance_gym.evaluation import checks
+    from impedance_gym.evaluation.sweep import executors
+
+    seen = {}
+
+    class FakeRay:
+        def init(self, **kwargs):
+            seen.update(kwargs, env=os.environ.get(executors._RAY_LOCAL_ONLY_ENV))
+
+    monkeypatch.setattr(checks, "_WARNED", set())
+    monkeypatch.setattr(executors, "exposed_listeners", lambda: ["0.0.0.0:6379 (gcs_server)"])
+    monkeypatch.delenv(executors._RAY_LOCAL_ONLY_ENV, raising=False)
+    executors._start_private(FakeRay(), 2)
+    assert seen["_node_ip_address"] == "127.0.0.1" and seen["dashboard_host"] == "127.0.0.1"
+    assert seen["include_dashboard"] is False and seen["num_cpus"] == 2 and seen["env"] == "0"
+    assert executors._RAY_LOCAL_ONLY_ENV not in os.environ  # restored after the start
+    err = capsys.readouterr().err
+    assert "listens beyond loopback on 0.0.0.0:6379 (gcs_server)" in err and "firewall" in err
