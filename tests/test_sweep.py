@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -308,3 +309,402 @@ def test_journal_rows_are_json_lines(baseline):
     out1, _ = baseline
     rows = [json.loads(line) for line in (out1 / JOURNAL).read_text().splitlines()]
     assert len(rows) == N_ROWS and all("key" in r and "seed" in r for r in rows)
+
+
+def test_sweep_package_reexports_what_other_modules_import():
+    """The sweep is a package split by idea; its __init__ keeps every name the CLI, report, plots and benchmarks use."""
+    import impedance_gym.evaluation.sweep as sweep_pkg
+
+    for name in ("ParamSpec", "SweepTask", "run_sweep", "run_sweep_episode", "specs_from_tokens", "format_summary",
+                 "wilson_interval", "_column_value", "_lock_dir", "Journal", "atomic_write", "plan_sweep",
+                 "build_results", "summarize_sweep", "write_outputs", "validate_sweep", "episode_seed"):  # fmt: skip
+        assert hasattr(sweep_pkg, name), name
+    assert set(sweep_pkg.__all__) <= set(dir(sweep_pkg))
+    for module in ("grid", "episode", "journal", "executors", "tables", "driver"):
+        assert getattr(sweep_pkg, module).__name__ == f"impedance_gym.evaluation.sweep.{module}"
+
+
+# -- hostile input: every argument and output checked before the first episode (issue 11, items 4, 5) ----------
+def fake_row(task: SweepTask) -> dict:
+    """A finished row without physics (the shape run_sweep_episode gives)."""
+    return {"key": task.key, "env_id": task.env_id, "policy": task.policy, **task.params, "episode": task.episode,
+            "seed": task.seed, "is_success": True, "steps": 1, "peak_force": 0.0, "max_torque_ratio": 0.0,
+            "energy": 0.0, "error": None}  # fmt: skip
+
+
+def never_runs(task: SweepTask) -> dict:
+    raise AssertionError("an episode ran although the sweep should have been refused")
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [(["--param", "stiffness", "--values", "200,[100,800]"], "mixes numbers and words or lists"),
+     (["--param", "action_mode", "--values", "goal_delta,true"], "mixes"),
+     (["--param", "stiffness", "--values", "200", "--seed", "-1"], "--seed"),
+     (["--param", "stiffness", "--values", "200", "--episodes", "99999999999999999999999"], "--episodes"),
+     (["--param", "stiffness", "--values", "200", "--episodes", "1000000000"], "--episodes"),
+     (["--param", "stiffness", "--values", "200,400", "--episodes", "60000"], "at most 100,000"),
+     (["--param", "stiffness", "--range", "1", "2", "--num", "1000000000"], "--num"),
+     (["--param", "stiffness", "--values", "200", "--workers", "100000"], "--workers"),
+     (["--param", "stiffness", "--values", "200", "--max-steps", "0"], "--max-steps"),
+     (["--param", "stiffness", "--values", "200", "--ray-address", "auto"], "needs --backend ray")],
+)  # fmt: skip
+def test_bad_sweep_arguments_exit_2_before_any_episode(capsys, tmp_path, argv, needle):
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", ENV, *argv, "--out", str(out), "--no-progress"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and "impedance-gym sweep: error" in err
+    assert not out.exists()
+
+
+def test_plan_size_is_refused_before_it_is_built():
+    with pytest.raises(InvalidConfigError, match="plans 400,000 episodes"):
+        plan_sweep(ENV, PARAMS, POLICIES, episodes=50_000)  # 4 points x 2 policies x 50,000: nothing is allocated
+    with pytest.raises(InvalidConfigError, match="at most 1,000"):
+        ParamSpec("stiffness", tuple(range(1, 1002)))
+    with pytest.raises(InvalidConfigError, match="seed"):
+        plan_sweep(ENV, PARAMS, POLICIES, episodes=1, seed=-1)
+
+
+@pytest.mark.parametrize("where", ["file", "empty", "proc", "results_is_a_dir", "journal_unwritable"])
+def test_bad_output_folder_is_refused_before_any_episode(tmp_path, capsys, where):
+    out = tmp_path / "out"
+    if where == "file":
+        out.write_text("a file, not a folder")
+    elif where == "empty":
+        out = ""
+    elif where == "proc":
+        if not os.path.isfile("/proc/version"):
+            pytest.skip("needs Linux /proc")
+        out = "/proc/version"
+    elif where == "results_is_a_dir":  # the case that used to fail only after the last episode
+        (out / RESULTS).mkdir(parents=True)
+    else:
+        if not os.path.isdir("/proc/self"):
+            pytest.skip("needs Linux /proc")
+        out.mkdir()
+        (out / JOURNAL).symlink_to("/proc/version")
+    with pytest.raises(InvalidConfigError, match="out_dir"):
+        sweep(out, episode_fn=never_runs)
+    with pytest.raises(SystemExit) as exc:
+        main([*CLI_ARGS, "--out", str(out)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+
+
+def test_mixed_kinds_that_pass_param_spec_still_fail_before_running(tmp_path):
+    """The table check builds and serialises the tables of the plan before any episode (here: a list
+    next to a word is fine as text; a dict parameter value is not)."""
+    from impedance_gym.evaluation.sweep import check_table
+
+    ok = [ParamSpec("stiffness", (200.0,)), ParamSpec("button_pos_range", ([0.0, 0.0, 0.0], "default"))]
+    tasks = plan_sweep(ENV, ok, ["moving-goal"], 1)
+    check_table([{"key": t.key, "env_id": ENV, "policy": t.policy, "stiffness": 200.0,
+                  "button_pos_range": json.dumps(t.params["button_pos_range"]), "episode": 0, "seed": t.seed,
+                  "error": "x"} for t in tasks], ["stiffness", "button_pos_range"])  # fmt: skip
+    with pytest.raises(InvalidConfigError, match="one results table"):
+        check_table([{"key": "a", "env_id": ENV, "policy": "moving-goal", "p": 1.0, "episode": 0, "seed": 0,
+                      "error": "x"}, {"key": "b", "env_id": ENV, "policy": "moving-goal", "p": {"a": 1},
+                                      "episode": 0, "seed": 0, "error": "x"}], ["p"])  # fmt: skip
+
+
+def test_more_workers_than_cpus_warns(tmp_path, capsys, monkeypatch):
+    from impedance_gym.evaluation import checks
+
+    monkeypatch.setattr(checks, "_WARNED", set())
+    cpus = checks.cpu_count()
+    result = run_sweep(ENV, [ParamSpec("stiffness", (200.0,))], tmp_path, policies=["moving-goal"], episodes=1,
+                       workers=cpus + 1, progress=False, plot=False, validate=False, episode_fn=fake_row)  # fmt: skip
+    assert result.executed == 1
+    assert f"{cpus + 1} workers on {cpus} CPUs" in capsys.readouterr().err
+
+
+# -- journal trust (issue 11, item 9) --------------------------------------------------------------------------
+def test_resume_key_covers_package_version_and_controller_backend(monkeypatch):
+    import impedance_gym
+    import impedance_gym.jit
+
+    keys = {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    assert all(impedance_gym.__version__ in k for k in keys)
+    monkeypatch.setattr(impedance_gym, "__version__", "99.0.0")
+    assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    monkeypatch.undo()
+    monkeypatch.setattr(impedance_gym.jit, "HAVE_NUMBA", not impedance_gym.jit.HAVE_NUMBA)  # the default backend
+    assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    monkeypatch.undo()
+    numpy_keys = {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, 1, env_kwargs={"controller_backend": "numpy"})}
+    assert '"controller_backend":"numpy"' in next(iter(numpy_keys))
+    # the seeds do not change: the same command gives the same episodes whatever the code identity
+    assert [t.seed for t in plan_sweep(ENV, PARAMS, POLICIES, 1)] == [t.seed for t in plan_sweep(
+        ENV, PARAMS, POLICIES, 1, env_kwargs={"controller_backend": "numpy"})]  # fmt: skip
+
+
+def test_a_journal_of_another_version_is_not_reused(baseline, tmp_path, capsys, monkeypatch):
+    import impedance_gym
+
+    out1, _ = baseline
+    out = tmp_path / "upgraded"
+    shutil.copytree(out1, out)
+    monkeypatch.setattr(impedance_gym, "__version__", "99.0.0")
+    result = sweep(out, episode_fn=fake_row, plot=False)
+    assert result.executed == N_ROWS and result.skipped == 0  # nothing mixed in from 0.x rows
+    assert f"{N_ROWS} row(s) belong to another sweep, package version" in capsys.readouterr().err
+
+
+def test_tampered_journal_rows_are_rejected_and_run_again(baseline, tmp_path, capsys):
+    out1, result1 = baseline
+    out = tmp_path / "tampered"
+    shutil.copytree(out1, out)
+    lines = (out / JOURNAL).read_text().splitlines()
+    edits = {2: ("peak_force", "abc"), 5: ("is_success", "yes"), 9: ("seed", 123), 12: ("stiffness", 5000.0),
+             13: ("steps", 1.5)}  # fmt: skip
+    for index, (column, value) in edits.items():
+        row = json.loads(lines[index])
+        row[column] = value  # the key stays valid: only the content is forged
+        lines[index] = json.dumps(row)
+    (out / JOURNAL).write_text("\n".join(lines) + "\n")
+    result = sweep(out, workers=1, plot=False)
+    assert result.executed == len(edits) and result.skipped == N_ROWS - len(edits)
+    err = capsys.readouterr().err
+    assert f"{len(edits)} row(s) are not trusted" in err
+    assert "line 3: 'peak_force' is 'abc' (str), expected a number" in err
+    assert "line 6: 'is_success' is 'yes' (str)" in err and "line 10: 'seed' is 123" in err
+    pd.testing.assert_frame_equal(result.results, result1.results)  # the forged values never reach the table
+    assert sweep(out, workers=1, plot=False).executed == 0  # the re-run rows (appended, last wins) are trusted
+
+
+def test_check_row_accepts_real_and_error_rows(baseline):
+    from impedance_gym.evaluation.sweep import Journal, check_row
+
+    out1, _ = baseline
+    rows = Journal(out1 / JOURNAL).read()
+    tasks = plan_sweep(ENV, PARAMS, POLICIES, episodes=2, seed=7, max_episode_steps=STEPS)
+    assert all(check_row(rows[t.key], t) is None for t in tasks)
+    task = tasks[0]
+    assert check_row({"key": task.key, "env_id": ENV, "policy": task.policy, **task.params, "episode": 0,
+                      "seed": task.seed, "error": "RuntimeError: x"}, task) is None  # fmt: skip
+    assert "expected text or null" in check_row({**rows[task.key], "error": 3}, task)
+    assert "a number or a flag" in check_row({**rows[task.key], "button_travel": [1, 2]}, task)
+
+
+def test_stale_plots_are_removed_from_a_reused_folder(baseline, tmp_path):
+    out1, _ = baseline
+    out = tmp_path / "reused"
+    shutil.copytree(out1, out)
+    (out / "success_vs_damping.png").write_bytes(b"\x89PNG from an older sweep over damping")
+    result = sweep(out)
+    assert result.executed == 0
+    assert sorted(p.name for p in out.glob("success_vs_*.png")) == ["success_vs_ft_noise_std.png",
+                                                                    "success_vs_stiffness.png"]  # fmt: skip
+    sweep(out, plot=False)  # no figures this time: the old ones no longer match the tables
+    assert not list(out.glob("success_vs_*.png"))
+
+
+# -- no orphans, nothing exposed (issue 11, items 1-3) ---------------------------------------------------------
+def sleepy_episode(task: SweepTask) -> dict:
+    """Records this worker's pid in $IMPEDANCE_GYM_TEST_PIDS, then blocks (an episode that never ends)."""
+    import time
+
+    (Path(os.environ["IMPEDANCE_GYM_TEST_PIDS"]) / str(os.getpid())).touch()
+    time.sleep(300)
+    return fake_row(task)
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (an orphan's zombie waits for whoever adopted it)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+ORPHAN_DRIVER = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from test_sweep import ENV, PARAMS, POLICIES, sleepy_episode
+from impedance_gym.evaluation.sweep import run_sweep
+run_sweep(ENV, PARAMS, sys.argv[2], policies=POLICIES, episodes=1, workers=2, progress=False, plot=False,
+          validate=False, episode_fn=sleepy_episode)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads process states from Linux /proc")
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_local_workers_exit_within_10_s_of_their_drivers_death(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pids_dir = tmp_path / "pids"
+    pids_dir.mkdir()
+    env = {**os.environ, "IMPEDANCE_GYM_TEST_PIDS": str(pids_dir)}
+    driver = subprocess.Popen([sys.executable, "-c", ORPHAN_DRIVER, os.path.dirname(__file__), str(tmp_path / "o")],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 240  # start-up of the driver and two spawned workers on a busy machine
+        while len(workers) < 2 and time.monotonic() < deadline and driver.poll() is None:
+            time.sleep(0.2)
+            workers = [int(p.name) for p in pids_dir.iterdir()]
+        assert len(workers) == 2, "the two workers never started their episodes"
+        assert all(_alive(pid) for pid in workers)
+        driver.send_signal(getattr(signal, sig))
+        driver.wait(timeout=30)
+        killed = time.monotonic()
+        while any(_alive(pid) for pid in workers) and time.monotonic() - killed < 10:  # the issue's bound
+            time.sleep(0.1)
+        left = [pid for pid in workers if _alive(pid)]
+        assert not left, f"workers {left} outlived their driver (killed by {sig}) by 10 s"
+        print(f"workers exited {time.monotonic() - killed:.1f} s after {sig} of their driver")
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+        for pid in workers:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _ray_process_tree(root: int) -> dict[int, str]:
+    """pid -> command name of ``root`` and all its descendants (from /proc)."""
+    parents, names = {}, {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    head, tail = fh.read().rsplit(")", 1)
+            except OSError:
+                continue
+            parents[int(entry)] = int(tail.split()[1])
+            names[int(entry)] = head.split("(", 1)[1]
+    tree, grew = {root}, True
+    while grew:
+        children = {pid for pid, ppid in parents.items() if ppid in tree} - tree
+        tree |= children
+        grew = bool(children)
+    return {pid: names.get(pid, "?") for pid in tree}
+
+
+def listeners_episode(task: SweepTask) -> dict:
+    """Runs ``ss -ltnp`` inside a Ray worker while the sweep's Ray instance is up and records every TCP
+    listener of the driver's process tree (gcs_server, raylet, agents, workers) in $IMPEDANCE_GYM_TEST_SS."""
+    import re
+    import subprocess
+
+    tree = _ray_process_tree(int(os.environ["IMPEDANCE_GYM_TEST_DRIVER"]))
+    listing = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout
+    found = []
+    for line in listing.splitlines():
+        pids = {int(p) for p in re.findall(r"pid=(\d+)", line)} & set(tree)
+        if pids:
+            found.append({"local": line.split()[3], "process": tree[min(pids)]})
+    (Path(os.environ["IMPEDANCE_GYM_TEST_SS"]) / f"{task.seed}.json").write_text(json.dumps(found))
+    return fake_row(task)
+
+
+def _is_loopback(local: str) -> bool:
+    host = local.rsplit(":", 1)[0].strip("[]")
+    return host in ("127.0.0.1", "::1", "::ffff:127.0.0.1") or host.startswith("127.")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("ss") is None, reason="needs ss (iproute2)")
+def test_private_ray_instance_listens_on_loopback_only(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    ss_dir = tmp_path / "ss"
+    ss_dir.mkdir()
+    monkeypatch.setenv("IMPEDANCE_GYM_TEST_SS", str(ss_dir))  # Ray's workers inherit the driver's environment
+    monkeypatch.setenv("IMPEDANCE_GYM_TEST_DRIVER", str(os.getpid()))
+    # Ray's workers import this module to unpickle listeners_episode
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [os.path.dirname(__file__),
+                                                                    os.environ.get("PYTHONPATH")])))  # fmt: skip
+    result = run_sweep(ENV, [ParamSpec("stiffness", (200.0, 400.0))], tmp_path / "out", policies=["moving-goal"],
+                       episodes=1, workers=2, backend="ray", progress=False, plot=False, validate=False,
+                       episode_fn=listeners_episode)  # fmt: skip
+    assert result.executed == 2 and result.errors == 0, result.results["error"].tolist()
+    seen = [item for path in ss_dir.iterdir() for item in json.loads(path.read_text())]
+    processes = {item["process"] for item in seen}
+    assert {"gcs_server", "raylet"} <= processes, processes  # the check saw Ray's services, it is not vacuous
+    exposed = sorted({f"{item['local']} ({item['process']})" for item in seen if not _is_loopback(item["local"])})
+    assert not exposed, f"the private Ray instance listens beyond loopback: {exposed}"
+    assert "listens beyond loopback" not in capsys.readouterr().err  # and the sweep's own check agrees
+    print(f"{len({i['local'] for i in seen})} Ray listeners, all on loopback: {sorted({i['local'] for i in seen})}")
+
+
+def _cli(*argv: str):
+    import subprocess
+    import sys
+    import time
+
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "impedance_gym.cli", *argv], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    return proc, time.monotonic() - start
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("server", ["refused", "silent-tcp", "grpc-not-ray", "not-an-address"])
+def test_bad_ray_address_is_an_error_within_30_s(tmp_path, server):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    import socket
+
+    listener = grpc_server = None
+    if server == "refused":
+        address = "127.0.0.1:1"
+    elif server == "silent-tcp":  # accepts connections, never answers
+        listener = socket.create_server(("127.0.0.1", 0))
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+    elif server == "grpc-not-ray":  # speaks gRPC but is no Ray cluster: ray.init would retry for minutes
+        from concurrent import futures
+
+        import grpc  # a dependency of ray
+
+        grpc_server = grpc.server(futures.ThreadPoolExecutor(max_workers=1))
+        address = f"127.0.0.1:{grpc_server.add_insecure_port('127.0.0.1:0')}"
+        grpc_server.start()
+    else:
+        address = "no-port-here:"
+    try:
+        proc, seconds = _cli("sweep", ENV, "--param", "stiffness", "--values", "200", "--episodes", "1",
+                             "--backend", "ray", "--ray-address", address, "--out", str(tmp_path / "o"),
+                             "--no-progress")  # fmt: skip
+    finally:
+        if listener is not None:
+            listener.close()
+        if grpc_server is not None:
+            grpc_server.stop(0)
+    last = proc.stderr.strip().splitlines()[-1]
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert last.startswith("impedance-gym sweep: error: --ray-address"), last
+    assert seconds < 30, f"{seconds:.1f} s"  # the issue's bound
+    assert not (tmp_path / "o").exists()  # Ray is reached before the output folder is touched
+    print(f"{server}: exit 2 after {seconds:.1f} s: {last}")
+
+
+def test_private_ray_start_asks_for_loopback_and_names_any_exposed_port(monkeypatch, capsys):
+    """Without starting Ray: the private instance is asked for 127.0.0.1 (with Ray's switch that keeps it
+    loopback set while its processes start), and a listener found beyond loopback is named at start."""
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    from impedance_gym.evaluation import checks
+    from impedance_gym.evaluation.sweep import executors
+
+    seen = {}
+
+    class FakeRay:
+        def init(self, **kwargs):
+            seen.update(kwargs, env=os.environ.get(executors._RAY_LOCAL_ONLY_ENV))
+
+    monkeypatch.setattr(checks, "_WARNED", set())
+    monkeypatch.setattr(executors, "exposed_listeners", lambda: ["0.0.0.0:6379 (gcs_server)"])
+    monkeypatch.delenv(executors._RAY_LOCAL_ONLY_ENV, raising=False)
+    executors._start_private(FakeRay(), 2)
+    assert seen["_node_ip_address"] == "127.0.0.1" and seen["dashboard_host"] == "127.0.0.1"
+    assert seen["include_dashboard"] is False and seen["num_cpus"] == 2 and seen["env"] == "0"
+    assert executors._RAY_LOCAL_ONLY_ENV not in os.environ  # restored after the start
+    err = capsys.readouterr().err
+    assert "listens beyond loopback on 0.0.0.0:6379 (gcs_server)" in err and "firewall" in err
