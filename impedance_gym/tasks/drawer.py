@@ -318,22 +318,23 @@ def drawer_report(ctx) -> str:
         "|---|---|---|---|---|",
     ]
     stationary = results[results["policy"] == "stationary-goal"]
-    worst = 0.0
+    errors = []
     for f in REPORT_FRICTIONS:
         x = float(stationary[stationary["friction"] == f]["drawer_opening"].mean())
         pred = stall_opening(travel, f, k)
         upper = (150.0 * travel + f) / (150.0 + k)
-        worst = max(worst, abs(x - pred))
+        errors.append(x - pred)
         lines.append(f"| {f:g} | {100 * pred:.2f} | {100 * min(upper, travel):.2f} | {100 * x:.2f} | "
                      f"{1e3 * (x - pred):+.1f} |")  # fmt: skip
     moving = results[results["policy"] == "moving-goal"]
     failed = sorted({float(v) for v in moving[~moving["is_success"].astype(bool)]["friction"]})
     lines += [
         "",
-        f"Disagreement with the static model: at most {1e3 * worst:.1f} mm. The measured stops lie inside the static "
-        "band, above its lower edge: the stationary goal's x_d comes at the scripts' 0.2 m/s and the drawer's "
-        "and arm's momentum carries it past the balance point before friction holds it (a slow ramp stops at the "
-        "lower edge within the grip's give, tests/test_drawer.py). The moving goal "
+        f"Disagreement with the static model: measured - predicted from {1e3 * min(errors):+.1f} to "
+        f"{1e3 * max(errors):+.1f} mm. Above the lower edge: the stationary goal's x_d comes at the scripts' "
+        "0.2 m/s, and the drawer's and the arm's momentum carries the drawer into the static band before friction "
+        "holds it (a slow ramp stops at the lower edge, tests/test_drawer.py); below it: the hand leads the drawer "
+        "by the grip's give (F / 3,000 N/m, up to 4 mm). The moving goal "
         + ("succeeds at every friction." if not failed else
            f"fails at {', '.join(f'{f:g}' for f in failed)} N: the env keeps x_d within 0.10 m of the hand, so no "
            "goal pulls with more than ~15 N, and the drawer then crawls too slowly to open within the episode."),
@@ -344,7 +345,7 @@ def drawer_report(ctx) -> str:
 
 DrawerPullEnv = register_task(
     DrawerPullTask, env_id="DrawerPull-v0", max_episode_steps=400, policies="impedance_gym.policies.drawer",
-    experiments=(Experiment("drawer", "DrawerPull-v0", "4.3.1", (2.0, 6.0), "N", "drawer_pull_demo.png",
+    experiments=(Experiment("drawer", "DrawerPull-v0", "4.3.1", (4.0, 10.0), "N", "drawer_pull_demo.png",
                             kwargs={"handle_pos_range": (0.0, 0.0, 0.0)}, param="friction",
                             phases={2: "grasp approach", 3: "pull starts (grasped)"}, report=drawer_report),),
 )  # fmt: skip
