@@ -237,6 +237,14 @@ class DrawerPullTask(Task):
     def progress_target(self) -> float:
         return OPENED_FRACTION * self.travel
 
+    def figure_series(self, trace: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Nothing extra: the demo figure's first row then shows |x_d - x_e| (mm), the moving goal's lead.
+
+        (The shared figure draws a ``task_angle`` series in degrees, and ``axis_hand`` on the button's
+        millimetre scale; the opening is neither.)
+        """
+        return {}
+
     # -- task hooks -------------------------------------------------------------------------------
     def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
         self.spring.frictionloss = sample(rng, self.friction_range)
