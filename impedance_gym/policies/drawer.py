@@ -6,8 +6,9 @@ the grasped flag, the measured arm state and wrench) and, for the torque-limit c
 soft-close spring or the damping.
 
 Both start alike:
-1. pre-grasp: x_d 6 cm in front of the handle (along the pull direction), hand z into the drawer (the
-   least turn from the start orientation); go on once the hand is there (3 mm) and slow (1 cm/s);
+1. pre-grasp: x_d 6 cm back from the handle along its approach axis, hand z along that axis (into the
+   drawer and 45 degrees down; the least turn from the start orientation); go on once the hand is there
+   (3 mm) and slow (1 cm/s);
 2. grasp: x_d at the handle; the grasp command goes on once the tip is within 3 mm of it; go on once the
    observation reports the hand grasped.
 Then, with ``x_0`` the hand's position at the grasp and ``u`` the pull direction, ``s = (x - x_0) . u``
@@ -15,14 +16,17 @@ the hand's advance along the slide:
 
 ``moving-goal`` (as ButtonPress's moving goal, thesis §4.3.1 eq. 4.1, pulling instead of pressing):
 3. pull: ``x_d = x_0 + (s + lambda) u``, the hand's own point on the slide line led by ``lambda``: the
-   impedance pulls with ``K_P lambda`` (plus what the damping takes while it moves). lambda starts at
-   2 cm (3 N) and is raised by 1 cm (1.5 N) each time the hand has come to rest (slower than 1 cm/s for 6
-   consecutive steps since the last raise) short of the travel, up to 9.5 cm (14 N, within the env's
-   0.10 m goal offset), unless the torque limits are near (``info["max_torque_ratio"] > 0.95``): then,
-   or at the largest lambda, it holds where it is (phase 4). The lead is kept once the drawer slides:
-   Coulomb friction does not drop with speed, so the pull that broke it loose keeps it going; the
-   scripts' goal speed (0.2 m/s) bounds how fast it comes. The sensed pull (the measured force along
-   ``u``) is kept as ``pull`` for the record. The env ends the episode on success (95 % of the travel).
+   impedance pulls with ``K_P lambda`` (less what the damping takes while it moves). lambda starts at
+   2 cm (3 N) and is raised by 1 cm (1.5 N) each time the drawer has stalled short of the travel: the hand
+   slower than 5 cm/s for 6 consecutive steps since the last raise (at rest, or crawling because the pull
+   barely exceeds the resistance) while the wrist sensor feels the drawer hold it back (the measured pull
+   along ``u`` at least half of ``K_P lambda``: a hand that is merely slow, e.g. after losing the handle,
+   is not pulled harder), up to 9.5 cm (14 N, within the env's 0.10 m goal offset), unless the
+   torque limits are near (``info["max_torque_ratio"] > 0.95``). At the largest lead, or at the torque
+   limits, it keeps pulling while the drawer still moves and holds where the hand is once it has come to
+   rest (slower than 1 cm/s for 6 steps; phase 4). The lead is kept once the drawer slides: Coulomb
+   friction does not drop with speed, so the pull that broke it loose keeps it going; the scripts' goal
+   speed (0.2 m/s) bounds how fast it comes. The env ends the episode on success (95 % of the travel).
 
 ``stationary-goal``: x_d is sent once, after the grasp, to the nominal open position ``x_0 + travel u`` and
 left there (rate-limited like every script). The drawer stalls where ``K_P (d - x) = F_friction + k x``
@@ -36,6 +40,8 @@ import numpy as np
 
 from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.drawer import DRAWER_OBS
+
+KP = 150.0  # N/m: the arm's fixed translational stiffness (a property of the robot, not of the drawer)
 
 
 class DrawerObservation(ArmObservation):
@@ -136,12 +142,13 @@ class MovingGoalPolicy(_DrawerPolicy):
 
     def pull(self, ob: DrawerObservation, info: dict) -> np.ndarray:
         s = self.advance(ob)
-        self.pull_force = float(ob.force @ self.axis)  # what the hand pulls with along the slide (sensed)
+        self.pull_force = float(ob.force @ self.axis)  # what the hand pulls with along the slide (wrist F/T)
         if self.phase == 3:
             speed = float(np.linalg.norm(ob.hand_vel))
             self.slow_steps = self.slow_steps + 1 if speed < self.crawl_speed else 0
             self.rest_steps = self.rest_steps + 1 if speed < self.slow_speed else 0
-            if self.slow_steps >= self.settle_steps and ob.opening < ob.travel:
+            held_back = self.pull_force >= 0.5 * KP * self.lam  # sensed: the drawer resists the lead
+            if self.slow_steps >= self.settle_steps and held_back and ob.opening < ob.travel:
                 ratio = float(info.get("max_torque_ratio", 0.0))
                 if ratio < self.torque_ratio_limit and self.lam < self.lambda_max:
                     self.lam = min(self.lam + self.lambda_step, self.lambda_max)  # stalled: pull harder
