@@ -305,3 +305,29 @@ def test_same_seed_same_trajectory_bit_for_bit(noise):
     assert ia["grasped"] and ia["drawer_opening"] > 0.0
     np.testing.assert_array_equal(a, b)
     assert ia["env_friction"] == ib["env_friction"] and np.array_equal(ia["handle_offset"], ib["handle_offset"])
+
+
+def test_both_controller_backends_give_the_same_episode():
+    ends = []
+    for backend in ("numba", "numpy"):
+        env = make(controller_backend=backend, friction=6.0)
+        info, steps, _ = run("moving-goal", seed=2, env=env)
+        ends.append((steps, info["is_success"], env.unwrapped.data.qpos.copy()))
+    assert ends[0][:2] == ends[1][:2] and ends[0][1]
+    np.testing.assert_allclose(ends[0][2], ends[1][2], atol=1e-9)
+
+
+# -- the thesis-style experiment ---------------------------------------------------------------------------------
+def test_experiment_is_registered_and_its_report_puts_the_model_beside_the_measurement(tmp_path, monkeypatch):
+    from impedance_gym.evaluation.report import ReportContext
+    from impedance_gym.registration import experiments
+
+    exp = experiments()["drawer"]
+    assert exp.env_id == "DrawerPull-v0" and exp.param == "friction" and exp.report is not None
+    monkeypatch.setattr("impedance_gym.tasks.drawer.REPORT_FRICTIONS", (2.0, 10.0))
+    text = exp.report(ReportContext(tmp_path, tmp_path / "runs", 1, 1, False))
+    assert "## DrawerPull-v0" in text
+    assert "| 2 | moving-goal | 1.00 (1/1)" in text and "| 10 | stationary-goal | 0.00 (0/1)" in text
+    for f in (2.0, 10.0):  # the static model's stall opening in the table, in cm
+        assert f"| {f:g} | {100 * stall_opening(0.2, f, 5.0):.2f} |" in text
+    assert "The moving goal succeeds at every friction." in text
