@@ -66,8 +66,10 @@ class DrawerPullTask(Task):
     ``K_P (d - x) = F_friction + k x`` (the lower edge of friction's static band,
     :func:`stall_opening`), so a stationary goal at the nominal open position ``d = travel`` falls short
     whenever ``F_friction + k x > K_P (d - x)`` near the end: at 0.95 travel, for any friction above
-    ``0.05 K_P travel - 0.95 k travel`` (0.55 N at the defaults' k = 5 N/m). A moving goal that leads the
-    hand further while it rests (``policies.drawer``) pulls harder until the drawer slides.
+    ``0.05 K_P travel - 0.95 k travel`` (0.55 N at the defaults' k = 5 N/m). (A goal that arrives fast
+    carries the drawer a few mm past that edge into the band: the ``stationary-goal`` script, whose x_d
+    comes at 0.2 m/s, stops 2-5 mm further and still succeeds at 1 N.) A moving goal that leads the hand
+    further while it rests (``policies.drawer``) pulls harder until the drawer slides.
 
     Grasping is idealised (shared with the other grasping tasks, see ``impedance_gym.simulation.WeldGrasp``):
     the scene holds an inactive weld equality ``grasp`` between the hand and the handle's grip body
@@ -75,8 +77,8 @@ class DrawerPullTask(Task):
     relative pose, as soon as the probe tip (site ``ee``) is within 1 cm of the grasp site ``handle`` (the
     handle bar's centre) and the hand's z axis within 0.25 rad of the site's z axis (world
     (0.707, 0, -0.707): into the drawer and 45 degrees down, the gripper takes the bar from above; held
-    horizontally, Baxter's wrist w1 sits on its joint limit); with the command <= 0 it releases. Nothing collides: the
-    drawer moves only through the weld. As in KnobTurn-v0 the grip hangs on the drawer by three
+    horizontally, Baxter's wrist w1 sits on its joint limit); with the command <= 0 it releases. Nothing
+    collides: the drawer moves only through the weld. As in KnobTurn-v0 the grip hangs on the drawer by three
     3,000 N/m slide springs (the pads' give, needed for a stable closed loop: see ``assets/knob_turn.xml``).
 
     Nominal geometry (world, m): handle grasp point (0.74, 0, 0.80) with the drawer shut, pulled to
@@ -126,7 +128,9 @@ class DrawerPullTask(Task):
     (m), ``drawer_max_opening`` (m, the largest at any physics step), ``slide_force`` (N: spring + damper,
     positive when it resists opening; static ``k x``), ``slide_friction`` (N: the slide's friction force,
     positive when it resists opening, at most ``env_friction`` in magnitude), ``drawer_resistance`` (N: their
-    sum, what the hand must pull with along the slide), ``handle_pos``, ``pull_axis`` and ``travel``.
+    sum, what the hand must pull with along the slide), ``handle_pos`` (the grasp point now),
+    ``handle_offset`` (the sampled offset of the shut handle from its nominal position), ``pull_axis`` and
+    ``travel``.
 
     ## Starting State
     Arm at a ready posture (hand 0.61 m in front of the mount, 0.87 m high, pointing down) plus
