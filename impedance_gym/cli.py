@@ -122,7 +122,7 @@ def _cmd_demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     print(f"{spec.env_id}, one episode each, task at its nominal pose\n")
     print(_table(headers, table))
     print()
-    print(verdict(rows, spec.section))
+    print(verdict(rows, spec.section, spec.param))
     print(f"Figure: {png}")
     print(f"({time.perf_counter() - start:.1f} s)")
     return 0

@@ -86,6 +86,8 @@ def test_hidden_properties_are_sampled_per_reset_and_reported(env_id):
         infos = [env.reset(seed=s)[1] for s in range(5)]
         keys = [k for k in infos[0] if k.startswith("env_") and len({i[k] for i in infos}) == 5]
         assert keys, f"{name}: no env_* info entry varies over 5 resets"
+        if f"env_{name}" in keys:  # the entry named after the kwarg, if the task has one
+            keys.insert(0, f"env_{name}")
         assert all(low <= i[keys[0]] <= high for i in infos)
         fixed = gym.make(env_id, **{name: low})
         assert fixed.reset(seed=0)[1][keys[0]] == low

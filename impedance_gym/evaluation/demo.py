@@ -77,7 +77,7 @@ def ended_by_of(result, trace: dict[str, Any], env) -> str:
     return "time limit" if limit is None or result.steps >= limit else "ended"
 
 
-def verdict(rows: list[dict[str, Any]], section: str) -> str:
+def verdict(rows: list[dict[str, Any]], section: str, param: str = "stiffness") -> str:
     """Does the demo match the thesis (stationary fails, moving succeeds)? Names what ended each run."""
     stationary = [r for r in rows if r["policy"] == "stationary-goal"]
     moving = [r for r in rows if r["policy"] == "moving-goal"]
@@ -88,7 +88,7 @@ def verdict(rows: list[dict[str, Any]], section: str) -> str:
                         f"{'-' if r['needed'] is None else format(r['needed'], '.1f')} {r['progress_unit']}, "
                         f"ended by {r['ended_by']}" for r in stationary)  # fmt: skip
         return (f"Verdict: matches the thesis (§{section}) -- the stationary goal fails ({how}); "
-                "the moving goal succeeds at every stiffness.")  # fmt: skip
+                f"the moving goal succeeds at every {param}.")  # fmt: skip
     wrong = [f"{r['policy']} @ {r['stiffness']:g} {'succeeded' if r['success'] else 'failed'} ({r['ended_by']})"
              for r in rows if r["success"] != (r["policy"] == "moving-goal")]  # fmt: skip
     return "Verdict: DIFFERS from the thesis (stationary should fail, moving should succeed): " + "; ".join(wrong)

@@ -90,27 +90,38 @@ def sample(rng: np.random.Generator, value_range: tuple[float, float]) -> float:
 
 
 class SpringJoint:
-    """A task's 1-dof spring joint: stiffness (sampled per reset), damping, friction loss and range.
+    """A task's 1-dof spring joint: stiffness, damping and friction loss sampled per reset, and its range.
 
-    The hidden property most tasks randomise; :meth:`initialize` writes a sampled stiffness into the model
-    and returns it.
+    The hidden properties most tasks randomise. Each of ``stiffness``, ``damping`` and ``frictionloss``
+    is a ``(low, high)`` range (or a number: fixed; ``frictionloss=None`` leaves the scene's value);
+    :meth:`initialize` draws them in that order (a fixed value draws nothing), writes them into the model
+    and returns the stiffness.
     """
 
-    def __init__(self, name: str, stiffness: tuple[float, float], damping: float, joint_range: tuple[float, float],
-                 frictionloss: float | None = None, spring_ref: float | None = None) -> None:  # fmt: skip
+    def __init__(self, name: str, stiffness: tuple[float, float], damping: float | tuple[float, float],
+                 joint_range: tuple[float, float], frictionloss: float | tuple[float, float] | None = None,
+                 spring_ref: float | None = None) -> None:  # fmt: skip
+        def as_range(v):
+            return None if v is None else (tuple(v) if np.ndim(v) else (float(v), float(v)))
+
         self.name = name
-        self.stiffness_range = stiffness
-        self.damping = damping
+        self.stiffness_range = as_range(stiffness)
+        self.damping_range = as_range(damping)
+        self.frictionloss_range = as_range(frictionloss)
         self.joint_range = joint_range
-        self.frictionloss = frictionloss
         self.spring_ref = spring_ref
-        self.stiffness = stiffness[0]
+        self.stiffness = self.stiffness_range[0]
+        self.damping = self.damping_range[0]
+        self.frictionloss = None if frictionloss is None else self.frictionloss_range[0]
 
     def bind(self, sim: Simulation) -> None:
         self.id, self.qadr, self.dof = sim.joint(self.name)
 
     def initialize(self, model: mujoco.MjModel, rng: np.random.Generator) -> float:
         self.stiffness = sample(rng, self.stiffness_range)
+        self.damping = sample(rng, self.damping_range)
+        if self.frictionloss_range is not None:
+            self.frictionloss = sample(rng, self.frictionloss_range)
         model.jnt_stiffness[self.id] = self.stiffness
         if self.spring_ref is not None:
             model.qpos_spring[self.qadr] = self.spring_ref

@@ -10,7 +10,7 @@ import numpy as np
 
 from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
-from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task, sample
+from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task
 from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 HANDLE_NOMINAL_POS = np.array([0.74, 0.0, 0.80])  # world: the handle's grasp point with the drawer shut
@@ -168,6 +168,7 @@ class DrawerPullTask(Task):
     tracked_joints = ("drawer_slide",)  # running max of the opening
     progress = ProgressMetric("drawer_opening", "drawer opening", "cm", 100.0, episode_key="drawer_max_opening")
     track_abs_max = ("drawer_resistance",)
+    property_ranges = {"friction": (1.0, 10.0), "stiffness": (0.0, 20.0)}
 
     def __init__(
         self,
@@ -184,8 +185,8 @@ class DrawerPullTask(Task):
         if self.travel < MIN_TRAVEL:
             raise ValueError(f"travel must be in [{MIN_TRAVEL}, {MAX_TRAVEL}] m, got {travel!r}")
         self.handle_pos_range = check_vector("handle_pos_range", handle_pos_range, 3, upper=MAX_HANDLE_OFFSET)
-        self.spring = SpringJoint("drawer_slide", self.stiffness_range, self.damping_range[0], (0.0, self.travel),
-                                  frictionloss=self.friction_range[0], spring_ref=0.0)  # fmt: skip
+        self.spring = SpringJoint("drawer_slide", self.stiffness_range, self.damping_range, (0.0, self.travel),
+                                  frictionloss=self.friction_range, spring_ref=0.0)  # fmt: skip
         self.handle_closed = HANDLE_NOMINAL_POS.copy()
         self.handle_offset = np.zeros(3)
         self.pull_axis = PULL_AXIS.copy()
@@ -251,9 +252,7 @@ class DrawerPullTask(Task):
 
     # -- task hooks -------------------------------------------------------------------------------
     def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
-        self.spring.frictionloss = sample(rng, self.friction_range)
-        self.spring.damping = sample(rng, self.damping_range)
-        self.spring.initialize(m, rng)  # draws the stiffness, writes all three and the range into the model
+        self.spring.initialize(m, rng)  # draws stiffness, damping and friction, writes them and the range
         self.handle_offset = rng.uniform(-1.0, 1.0, 3) * self.handle_pos_range
         self.handle_closed = HANDLE_NOMINAL_POS + self.handle_offset
         m.body_pos[self._cabinet] = self.handle_closed
