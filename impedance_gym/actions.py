@@ -17,8 +17,10 @@ Modes (every element in [-1, 1]; finite values outside are clipped, NaN/Inf refu
   log-uniformly in ``STIFFNESS_SCALE_RANGE`` (``4 ** a_i``), K_D following at the fixed damping ratio.
 * grasping tasks append one grasp command, always last (> 0: close the hand, <= 0: open it).
 
-In every mode x_d is then kept within ``MAX_GOAL_OFFSET`` m and ``MAX_GOAL_ANGLE`` rad of the hand and
-inside the task box.
+In every mode x_d is then kept within ``max_goal_offset`` m (default ``MAX_GOAL_OFFSET``) and
+``max_goal_angle`` rad (default ``MAX_GOAL_ANGLE``) of the hand and inside the task box. The clamp caps what
+the moving goal can push: at most K_P * max_goal_offset (150 N/m * 0.10 m = 15 N) and K_P,rot *
+max_goal_angle (75 N m) -- the method's claim "whatever the stiffness" ends where the environment needs more.
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ class ActionMap:
     """The action format of one env: its mode, task box, nominal orientation and grasp command."""
 
     def __init__(self, mode: str, box: tuple[np.ndarray, np.ndarray], nominal_rotation: np.ndarray,
-                 has_grasp: bool) -> None:  # fmt: skip
+                 has_grasp: bool, max_offset: float = MAX_GOAL_OFFSET,
+                 max_angle: float = MAX_GOAL_ANGLE) -> None:  # fmt: skip
         if mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {mode!r}")
         self.mode = mode
@@ -63,6 +66,8 @@ class ActionMap:
         self.nominal_rotation = np.array(nominal_rotation, dtype=float)
         self.nominal_quat = quat_from_mat9(np.ascontiguousarray(self.nominal_rotation).reshape(9))
         self.has_grasp = bool(has_grasp)
+        self.max_offset = float(max_offset)
+        self.max_angle = float(max_angle)
         size = (12 if mode == "variable_impedance" else 6) + int(self.has_grasp)
         self.space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
         self._space_low = self.space.low.astype(np.float64)
@@ -94,7 +99,7 @@ class ActionMap:
               hand_mat: np.ndarray) -> None:  # fmt: skip
         """Move x_d (goal_pos (3,), goal_mat (9,), in place) by a checked action, bounded around the hand."""
         update_goal(self._code, action, goal_pos, goal_mat, hand_pos, hand_mat, self.low, self.high,
-                    self.nominal_quat, MAX_GOAL_STEP, MAX_GOAL_ROTATION_STEP, MAX_GOAL_OFFSET, MAX_GOAL_ANGLE,
+                    self.nominal_quat, MAX_GOAL_STEP, MAX_GOAL_ROTATION_STEP, self.max_offset, self.max_angle,
                     GOAL_ABSOLUTE_ANGLE)  # fmt: skip
 
     def set_goal(self, pos, rotation, goal_pos: np.ndarray, goal_mat: np.ndarray, hand_pos: np.ndarray,
@@ -109,7 +114,7 @@ class ActionMap:
         if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
             raise ValueError("set_goal needs a rotation matrix (orthonormal, det +1)")
         set_goal(pos, quat_from_mat9(rotation.reshape(9)), goal_pos, goal_mat, hand_pos, hand_mat, self.low,
-                 self.high, MAX_GOAL_OFFSET, MAX_GOAL_ANGLE)  # fmt: skip
+                 self.high, self.max_offset, self.max_angle)  # fmt: skip
 
     # -- inverse: target x_d -> action ------------------------------------------------------------
     def encode(self, goal_pos: np.ndarray, goal_rot: np.ndarray, step: np.ndarray, target_rot: np.ndarray,

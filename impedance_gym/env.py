@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from impedance_gym.actions import ACTION_MODES, ActionMap
+from impedance_gym.actions import ACTION_MODES, MAX_GOAL_ANGLE, MAX_GOAL_OFFSET, ActionMap
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES
 from impedance_gym.observations import N_COMMON_OBS, SHARED_OBSERVATION_ROWS, common_observation
 from impedance_gym.rendering import MAX_FRAME_SIZE, RENDER_MODES, EnvRenderer
@@ -47,6 +47,9 @@ COMMON_ARGUMENT_ROWS = (
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
     "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
     "the episode, not a success (no bonus), ``info['force_limit_exceeded']``; None: no limit |",
+    "| ``max_goal_offset`` | 0.1 | m: x_d is kept this close to the hand, so the goal pushes at most K_P times it "
+    "(15 N) |",
+    "| ``max_goal_angle`` | 0.5 | rad: x_d's orientation is kept this close to the hand's (at most 75 N m) |",
     '| ``render_mode`` | None | None, "rgb_array", "depth_array" (metres) or "human" (a MuJoCo window; needs a '
     "display) |",
     f"| ``width``, ``height`` | 480, 360 | frame or window size in pixels, each 1 to {MAX_FRAME_SIZE} |",
@@ -86,6 +89,8 @@ class InteractionEnv(gym.Env):
         controller_backend: str | None = None,
         frame_skip: int = 20,
         max_force: float | None = 50.0,
+        max_goal_offset: float = MAX_GOAL_OFFSET,
+        max_goal_angle: float = MAX_GOAL_ANGLE,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
@@ -125,7 +130,11 @@ class InteractionEnv(gym.Env):
         self.task.bind(self.sim)
         self.ready_rotation = self.sim.ready_hand_rotation()
         self.actions = ActionMap(self.action_mode, self.task.task_box,
-                                 self.task.nominal_goal_rotation(self.ready_rotation), self.grasp is not None)
+                                 self.task.nominal_goal_rotation(self.ready_rotation), self.grasp is not None,
+                                 max_offset=check_nonnegative("max_goal_offset", max_goal_offset, positive=True,
+                                                              upper=1.0),
+                                 max_angle=check_nonnegative("max_goal_angle", max_goal_angle, positive=True,
+                                                             upper=math.pi))  # fmt: skip
         self.action_space = self.actions.space
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(N_COMMON_OBS + self.task.observation_size,),
                                             dtype=np.float64)  # fmt: skip

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import impedance_gym
-from impedance_gym.actions import MAX_GOAL_OFFSET
 from impedance_gym.observations import OBS
 from impedance_gym.tasks.button import BUTTON_OBS
 
@@ -111,7 +110,7 @@ def test_goal_delta_moves_the_goal_by_the_documented_step_and_bounds_it():
     assert u.sim.goal_pos - g0 == pytest.approx([0.01, 0.0, 0.0], abs=1e-12)
     for _ in range(30):  # push the goal away much faster than the hand can follow
         env.step(np.array([0, 1.0, 0, 0, 0, 0]))
-        assert np.linalg.norm(u.sim.goal_pos - u.data.site_xpos[u.sim.arm.ee_site]) <= MAX_GOAL_OFFSET + 1e-9
+        assert np.linalg.norm(u.sim.goal_pos - u.data.site_xpos[u.sim.arm.ee_site]) <= u.actions.max_offset + 1e-9
 
 
 def test_observation_layout_matches_the_state():
@@ -220,3 +219,24 @@ def test_slamming_the_button_exceeds_the_force_limit_and_ends_the_episode():
         if terminated or truncated:
             break
     assert info["peak_force"] > 50.0
+
+
+@pytest.mark.parametrize("offset", [0.02, 0.05, 0.1])  # the task box floor is 0.108 m below the cap
+def test_the_goal_clamp_caps_the_push_at_kp_times_max_goal_offset(offset):
+    """A goal driven far into a stiff button: the arm pushes K_P * max_goal_offset (the clamp is the force cap)."""
+    env = make(max_goal_offset=offset, max_force=None, button_pos_range=(0.0, 0.0, 0.0), stiffness=2e4)
+    env.reset(seed=0)
+    u, task = env.unwrapped, env.unwrapped.task
+    assert u.actions.max_offset == offset
+    rot = task.pressing_rotation(u.ready_rotation)
+    above = task.button_top - 0.005 * task.button_axis
+    for _ in range(100):  # x_d to just above the cap (set_goal keeps it within the clamp of the hand)
+        u.set_goal(above, rot)
+        env.step(np.zeros(6))
+    down = np.concatenate([task.button_axis, np.zeros(3)])
+    for _ in range(100):  # then x_d moves down 1 cm per step; the clamp holds it max_goal_offset ahead
+        _, _, _, _, info = env.step(down)
+    gap = np.linalg.norm(u.sim.goal_pos - u.sim.hand_pos)
+    assert gap == pytest.approx(offset, abs=2e-3)
+    push = info["ee_wrench"][:3] @ task.button_axis  # the force the hand exerts along the press axis
+    assert push == pytest.approx(150.0 * gap, rel=0.05)

@@ -38,7 +38,6 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.actions import MAX_GOAL_OFFSET
 from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
 from impedance_gym.tasks.door import DOOR_OBS
 
@@ -184,9 +183,9 @@ class MovingGoalPolicy(_DoorPolicy):
                 self.phase = 4
             else:
                 target = self.guides[self.index] if self.lam == 0.0 else self.temporary_goal()
-                # x_d in place, or as far ahead as the env lets it (MAX_GOAL_OFFSET from the hand)
+                # x_d in place, or as far ahead as the env lets it (max_goal_offset from the hand)
                 in_place = (np.linalg.norm(ob.goal_pos - target[:3, 3]) < 1e-3
-                            or np.linalg.norm(ob.goal_pos - ob.hand_pos) > 0.98 * MAX_GOAL_OFFSET)
+                            or np.linalg.norm(ob.goal_pos - ob.hand_pos) > 0.98 * self.actions.max_offset)
                 slow = float(np.linalg.norm(ob.hand_vel)) < self.slow_speed
                 self.slow_steps = self.slow_steps + 1 if (slow and in_place) else 0
                 if self.slow_steps >= self.settle_steps:  # stalled short of the guiding pose

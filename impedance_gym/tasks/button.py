@@ -52,7 +52,8 @@ class ButtonPressTask(Task):
       world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
     * ``variable_impedance``: ``Box(-1, 1, (12,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:]`` scales
       K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
-    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    In every mode x_d is then kept within ``max_goal_offset`` (0.10 m) and ``max_goal_angle`` (0.5 rad) of the hand
+    and inside the task box.
     Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
 
     ## Observation Space

@@ -65,7 +65,8 @@ class DoorOpenTask(Task):
       ``x in [0.25, 0.90], y in [-0.40, 0.30], z in [0.65, 1.15]`` (m, world) and ``pi a[3:6]`` is a
       world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
     * ``variable_impedance``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales K_P per axis by ``4 ** a_i``.
-    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    In every mode x_d is then kept within ``max_goal_offset`` (0.10 m) and ``max_goal_angle`` (0.5 rad) of the hand
+    and inside the task box.
     Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
 
     ## Observation Space

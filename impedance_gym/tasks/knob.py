@@ -86,7 +86,8 @@ class KnobTurnTask(Task):
     * ``variable_impedance``: ``Box(-1, 1, (13,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales
       K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
     * the last element is the grasp command: > 0 close (grasp), <= 0 open (release).
-    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
+    In every mode x_d is then kept within ``max_goal_offset`` (0.10 m) and ``max_goal_angle`` (0.5 rad) of the hand
+    and inside the task box.
     Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
 
     ## Observation Space
