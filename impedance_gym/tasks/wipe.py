@@ -54,7 +54,7 @@ class WipeTask(Task):
 
     The unknown properties, sampled per reset and hidden from the observation: the table's height
     offset (``height_offset``, ± 1 cm about the nominal top z = 0.70 m; ``info["env_height_offset"]``)
-    and the surface's contact stiffness k_s (``surface_stiffness``, N/m; ``info["env_stiffness"]``).
+    and the surface's contact stiffness k_s (``stiffness``, N/m; ``info["env_stiffness"]``).
     The surface is a plate on a vertical spring joint of stiffness k_s with a stiff probe contact
     (``assets/wipe.xml`` says why it is not a MuJoCo contact solref). At rest the hand's spring K_P and the
     surface's k_s act in series: a goal depth D below the unloaded surface gives the normal force
@@ -127,7 +127,7 @@ class WipeTask(Task):
     ## Arguments
     | kwarg | default | meaning |
     |---|---|---|
-    | ``surface_stiffness`` | (200.0, 5000.0) | surface stiffness k_s, N/m (> 0): a float or ``(low, high)`` (uniform) |
+    | ``stiffness`` | (200.0, 5000.0) | surface stiffness k_s, N/m (> 0): a float or ``(low, high)`` (uniform) |
     | ``height_offset`` | (-0.01, 0.01) | table height offset, m (in [-0.03, 0.03]): a float or ``(low, high)`` |
     | ``surface_damping`` | 20.0 | damping of the surface spring, N s/m |
     | ``friction`` | 0.3 | pad-surface sliding friction coefficient (0 ... 2) |
@@ -148,7 +148,7 @@ class WipeTask(Task):
 
     def __init__(
         self,
-        surface_stiffness: float | tuple[float, float] = (200.0, 5000.0),
+        stiffness: float | tuple[float, float] = (200.0, 5000.0),
         height_offset: float | tuple[float, float] = (-0.01, 0.01),
         surface_damping: float = 20.0,
         friction: float = 0.3,
@@ -156,7 +156,7 @@ class WipeTask(Task):
         force_tolerance: float = 1.0,
         stroke_length: float = 0.2,
     ) -> None:
-        self.stiffness_range = check_range("surface_stiffness", surface_stiffness, positive=True)
+        self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.height_range = _height_range(height_offset)
         self.surface_damping = check_nonnegative("surface_damping", surface_damping)
         self.friction = check_nonnegative("friction", friction, upper=2.0)
@@ -373,6 +373,6 @@ def _height_range(value: Any) -> tuple[float, float]:
 WipeEnv = register_task(
     WipeTask, env_id="Wipe-v0", max_episode_steps=500, policies="impedance_gym.policies.wipe",
     experiments=(Experiment("wipe", "Wipe-v0", "5.2 (moving goal; here on the normal force)", (-0.01, 0.01), "m",
-                            "wipe_demo.png", kwargs={"surface_stiffness": 5000.0}, param="height_offset",
+                            "wipe_demo.png", kwargs={"stiffness": 5000.0}, param="height_offset",
                             phases={2: "press", 3: "stroke starts"}),),
 )  # fmt: skip
