@@ -370,9 +370,87 @@ def _height_range(value: Any) -> tuple[float, float]:
     return low, high
 
 
+# -- the thesis-style report section (impedance-gym report) ------------------------------------------------
+REPORT_STIFFNESSES = (200.0, 500.0, 1000.0, 2000.0, 5000.0)  # N/m, at the nominal height
+REPORT_HEIGHTS = (-0.01, -0.005, 0.0, 0.005, 0.01)  # m, on the stiff (5000 N/m) surface
+
+
+def _model_rows(results, param: str, unit: str, predicted) -> tuple[list[str], list[float], list[str]]:
+    """Markdown rows (per value: the stationary goal's predicted and measured stroke force, and the moving goal's),
+    the relative differences and the values where the stationary goal's success is not what the model says."""
+    rows, differences, surprises = [], [], []
+    for value in sorted(results[param].unique()):
+        at = results[results[param] == value]
+        stat = at[at["policy"] == "stationary-goal"]
+        move = at[at["policy"] == "moving-goal"]
+        f_pred = predicted(float(value))
+        f_stat = float(stat["stroke_mean_force"].mean())
+        f_move = float(move["stroke_mean_force"].mean())
+        differences.append(f_stat / f_pred - 1.0)
+        inside = abs(f_pred - 5.0) <= 1.0
+        rate = float(stat["is_success"].astype(float).mean())
+        if inside != (rate > 0.5):
+            surprises.append(f"{value:g} {unit} (model {f_pred:.2f} N, {'inside' if inside else 'outside'} the band; "
+                             f"success {rate:.2f}, stroke in band {100 * stat['stroke_coverage'].mean():.0f} %)")
+        rows.append(f"| {value:g} | {f_pred:.2f} | {f_stat:.2f} | {100 * differences[-1]:+.1f} % | "
+                    f"{100 * stat['stroke_coverage'].mean():.0f} % | {f_move:.2f} | "
+                    f"{100 * move['stroke_coverage'].mean():.0f} % |")  # fmt: skip
+    return rows, differences, surprises
+
+
+def wipe_report(ctx) -> str:
+    """The Wipe-v0 section of ``impedance-gym report``: sweeps of the hidden stiffness and height offset."""
+    from impedance_gym.policies.wipe import KP
+
+    depth = 5.0 / KP  # the stationary-goal script's goal depth below the nominal top (default 5 N target)
+
+    def series(k: float, h: float) -> float:
+        return KP * k / (KP + k) * (depth + h)
+
+    def header(p: str) -> str:
+        return (f"| {p} | predicted F (N) | stationary: measured F (N) | difference | stationary: stroke in band | "
+                "moving: measured F (N) | moving: stroke in band |\n|---|---|---|---|---|---|---|")  # fmt: skip
+
+    res_k, sum_k = ctx.sweep("Wipe-v0", "stiffness", REPORT_STIFFNESSES, "wipe_stiffness",
+                             env_kwargs={"height_offset": 0.0})  # fmt: skip
+    res_h, sum_h = ctx.sweep("Wipe-v0", "height_offset", REPORT_HEIGHTS, "wipe_height",
+                             env_kwargs={"stiffness": 5000.0})  # fmt: skip
+    rows_k, diff_k, odd_k = _model_rows(res_k, "stiffness", "N/m", lambda k: series(k, 0.0))
+    rows_h, diff_h, odd_h = _model_rows(res_h, "height_offset", "m", lambda h: series(5000.0, h))
+    worst = 100 * max(abs(d) for d in (*diff_k, *diff_h))
+    moving = [bool(v) for res in (res_k, res_h) for v in res[res["policy"] == "moving-goal"]["is_success"]]
+    odd = [*(f"k = {v}" for v in odd_k), *(f"h = {v}" for v in odd_h)]
+    text = [
+        "## Wipe-v0: normal force in a band on a table of unknown height and stiffness\n",
+        "The pad (the probe tip) wipes a 0.20 m stroke and must hold 5 +- 1 N along >= 90 % of it. At rest the "
+        "arm's K_P and the surface's k act in series, so a goal depth D below the unloaded top gives "
+        "F = K_P k / (K_P + k) D. The stationary goal assumes a rigid table at the nominal height: "
+        f"D = 5 N / K_P = {1e3 * depth:.1f} mm below the nominal top, i.e. D + h below the real one (h the hidden "
+        "height offset). The moving goal sets x_d = x_e - lambda n from the hand and integrates the sensed force "
+        "error into lambda. 'Measured F' is the mean, over the env steps with the pad on the stroke, of the force "
+        "the surface carries; the model is static, the stroke adds friction and the surface's damper.\n",
+        "### Surface stiffness (nominal height)\n",
+        ctx.table(sum_k, "stiffness", "N/m") + "\n",
+        header("k (N/m)"), *rows_k, "",
+        "### Height offset (stiff surface, 5000 N/m)\n",
+        ctx.table(sum_h, "height_offset", "m") + "\n",
+        header("h (m)"), *rows_h, "",
+        f"Model vs measurement: the stationary goal's mean stroke force is within {worst:.1f} % of the static "
+        f"series model at every point; the moving goal succeeded in {sum(moving)} of {len(moving)} "
+        "episodes. Where the stationary goal's success is not what the model's mean force predicts: "
+        + ("; ".join(odd) if odd else "nowhere") + ". The force along the stroke fluctuates by about +-0.5 N "
+        "(stick-slip of the pad on the sheared mat), so a model force near a band edge fails part of the stroke. "
+        "With K_P = 150 N/m a +-1 cm height error alone moves the force by only +-1.5 N: the arm's compliance "
+        "dominates on a stiff table, and the band (+-1 N) is set narrower than the +-3 N of the issue for that "
+        "reason. The moving goal's peak force is its first touch (7-8 N, before the stroke starts), not the "
+        "stroke.\n",
+    ]
+    return "\n".join(text)
+
+
 WipeEnv = register_task(
     WipeTask, env_id="Wipe-v0", max_episode_steps=500, policies="impedance_gym.policies.wipe",
     experiments=(Experiment("wipe", "Wipe-v0", "5.2 (moving goal; here on the normal force)", (-0.01, 0.01), "m",
                             "wipe_demo.png", kwargs={"stiffness": 5000.0}, param="height_offset",
-                            phases={2: "press", 3: "stroke starts"}),),
+                            phases={2: "press", 3: "stroke starts"}, report=wipe_report),),
 )  # fmt: skip
