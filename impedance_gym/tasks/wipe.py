@@ -171,6 +171,7 @@ class WipeTask(Task):
             raise ValueError(f"stroke_length must be in [0.05, {MAX_STROKE_LENGTH}] m, got {stroke_length!r}")
         self.n_bins = int(math.ceil(self.stroke_length / BIN_WIDTH - 1e-9))
         self.wiped = np.zeros(self.n_bins, dtype=bool)
+        self._wiped_count = 0
         self.stiffness = self.stiffness_range[0]
         self.height = 0.0
         self._s_prev: float | None = None
@@ -231,14 +232,13 @@ class WipeTask(Task):
 
     def stroke_position(self, point: np.ndarray) -> tuple[float, float]:
         """(position along the stroke from its start, m; distance from the stroke line in the table plane, m)."""
-        rel = np.asarray(point, dtype=float) - self.stroke_start
-        s = float(rel @ STROKE_DIRECTION)
-        lateral = rel - s * STROKE_DIRECTION - float(rel @ SURFACE_NORMAL) * SURFACE_NORMAL
-        return s, float(np.linalg.norm(lateral))
+        # the stroke runs along world +y on a table whose normal is world +z: plain floats (this runs every step)
+        s = float(point[1]) - float(self.stroke_start[1])
+        return s, abs(float(point[0]) - float(self.stroke_start[0]))
 
     @property
     def coverage(self) -> float:
-        return float(self.wiped.mean())
+        return self._wiped_count / self.n_bins
 
     # -- task hooks -------------------------------------------------------------------------------
     def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
@@ -250,15 +250,16 @@ class WipeTask(Task):
         m.pair_friction[self._pair, 0:2] = self.friction
         m.body_pos[self._table] = TABLE_NOMINAL_POS + self.height * SURFACE_NORMAL
         self.wiped[:] = False
+        self._wiped_count = 0
         self._s_prev = None
         self._stroke_force_sum, self._stroke_force_steps = 0.0, 0
         return {"env_stiffness": self.stiffness, "env_height_offset": self.height}
 
     def observation(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
-        obs = np.zeros(self.observation_size)
-        obs[0:3] = hand_rot.T @ (self.stroke_start - hand_pos)
-        obs[3:6] = hand_rot.T @ (self.stroke_end - hand_pos)
-        obs[6:9] = hand_rot.T @ SURFACE_NORMAL
+        obs = np.empty(self.observation_size)
+        # three world vectors (columns: start - hand, end - hand, normal) into the hand frame at once
+        columns = np.column_stack((self.stroke_start - hand_pos, self.stroke_end - hand_pos, SURFACE_NORMAL))
+        obs[0:9] = (hand_rot.T @ columns).T.reshape(9)
         obs[9] = self.force_target
         obs[10] = self.force_tolerance
         obs[11] = self.coverage
@@ -308,6 +309,7 @@ class WipeTask(Task):
             return
         i0 = max(0, int(math.floor(low / BIN_WIDTH)))
         i1 = min(self.n_bins - 1, int(math.floor(high / BIN_WIDTH)))
+        self._wiped_count += int(i1 + 1 - i0 - np.count_nonzero(self.wiped[i0 : i1 + 1]))
         self.wiped[i0 : i1 + 1] = True
 
     def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
