@@ -60,7 +60,11 @@ class WipeTask(Task):
     surface's k_s act in series: a goal depth D below the unloaded surface gives the normal force
     ``F = K_P k_s / (K_P + k_s) * D``. A fixed goal depth therefore gives a force that depends on the
     unknown height and stiffness (too light on a soft or low table, too hard on a stiff or high one);
-    a moving goal that senses the wrench can hold the band.
+    a moving goal that senses the wrench can hold the band. The default band is 5 ± 1 N, narrower than
+    the 5 ± 3 N first proposed: at K_P = 150 N/m the arm is the softer spring, ± 3 N is ± 2 cm of goal
+    depth on a rigid table (twice the ± 1 cm height uncertainty), and a fixed depth would fail only on the
+    softest surfaces. The plate also has a stiff shear give (3000 N/m in x and y) under the pad, without
+    which static friction makes the contact a laterally rigid constraint and the pad chatters.
 
     ## Action Space
     * ``goal_delta`` (default): ``Box(-1, 1, (6,))``. ``a[:3] * 0.01`` m is added to the goal position,
