@@ -202,3 +202,13 @@ def test_hidden_properties_sampled_per_reset_reported_and_not_observed():
     for _ in range(3):
         a, b = low.step(zero)[0], high.step(zero)[0]
     assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("action_mode", ["goal_absolute", "variable_impedance"])
+def test_scripted_policies_in_the_other_action_modes(action_mode):
+    """The scripts encode their x_d targets for any action mode: the same outcome as in goal_delta."""
+    kwargs = {"stiffness": 5000.0, "height_offset": 0.01, "action_mode": action_mode}
+    assert run("moving-goal", **kwargs)["is_success"]
+    stationary = run("stationary-goal", **kwargs)
+    assert not stationary["is_success"]
+    assert stationary["stroke_mean_force"] == pytest.approx(series_force(5000.0, STATIONARY_DEPTH + 0.01), rel=0.05)
