@@ -180,6 +180,7 @@ class WipeTask(Task):
         self.height = 0.0
         self._s_prev: float | None = None
         self._stroke_force_sum, self._stroke_force_steps = 0.0, 0
+        self._step: tuple[float, bool, bool, float] = (0.0, False, False, 0.0)
         self.stroke_start = TABLE_NOMINAL_POS - 0.5 * self.stroke_length * STROKE_DIRECTION
         self.stroke_end = TABLE_NOMINAL_POS + 0.5 * self.stroke_length * STROKE_DIRECTION
 
@@ -259,7 +260,25 @@ class WipeTask(Task):
         self._stroke_force_sum, self._stroke_force_steps = 0.0, 0
         return {"env_stiffness": self.stiffness, "env_height_offset": self.height}
 
+    def _track(self) -> None:
+        """Once per env step (and at reset): the true normal force, contact, and the stroke bins it wipes.
+
+        Run from :meth:`observation`, which the env calls once per step before :meth:`potential` and
+        :meth:`evaluate`: so the observation's coverage is the one the reward and success of this step see,
+        and the bins wiped next step depend only on this step's observation (the tip's stroke position).
+        """
+        force = self._normal_force()
+        touching = self._touching(force)
+        in_band = touching and self._in_band(force)
+        s, lateral = self.stroke_position(self.tip)
+        self._update_wiped(s, lateral, in_band)
+        if touching and 0.0 <= s <= self.stroke_length and lateral <= STROKE_CORRIDOR:
+            self._stroke_force_sum += force
+            self._stroke_force_steps += 1
+        self._step = (force, touching, in_band, s)
+
     def observation(self, hand_pos: np.ndarray, hand_rot: np.ndarray) -> np.ndarray:
+        self._track()
         obs = np.empty(self.observation_size)
         # three world vectors (columns: start - hand, end - hand, normal) into the hand frame at once
         columns = np.column_stack((self.stroke_start - hand_pos, self.stroke_end - hand_pos, SURFACE_NORMAL))
@@ -294,9 +313,8 @@ class WipeTask(Task):
 
     def potential(self) -> float:
         """Phi of the dense reward (see the class docstring): reach, force in the band, coverage."""
-        force = self._normal_force()
-        touching = self._touching(force)
-        if self.wiped.any():
+        force, touching, _, _ = self._step
+        if self._wiped_count:
             reach = 1.0
         else:
             reach = tolerance(math.dist(self.tip, self.stroke_start), (0.0, 0.01), 0.2)
@@ -317,14 +335,7 @@ class WipeTask(Task):
         self.wiped[i0 : i1 + 1] = True
 
     def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
-        force = self._normal_force()
-        touching = self._touching(force)
-        in_band = touching and self._in_band(force)
-        s, lateral = self.stroke_position(self.tip)
-        self._update_wiped(s, lateral, in_band)
-        if touching and 0.0 <= s <= self.stroke_length and lateral <= STROKE_CORRIDOR:
-            self._stroke_force_sum += force
-            self._stroke_force_steps += 1
+        force, touching, in_band, s = self._step
         coverage = self.coverage
         goal_depth = self.surface_height - float(self.sim.goal_pos[2])
         info = {
