@@ -93,7 +93,7 @@ def test_moving_goal_holds_the_band_and_succeeds(stiffness, height, miss):
     assert info["is_success"] and not info["unstable"]
     assert info["stroke_coverage"] >= 0.9
     assert abs(info["stroke_mean_force"] - TARGET) < 0.5 * TOLERANCE
-    assert info["peak_force"] < 15.0
+    assert info["peak_force"] < TARGET + TOLERANCE + 1.5  # the first touch overshoots the band by little
 
 
 def test_stationary_goal_succeeds_where_the_model_puts_it_inside_the_band():

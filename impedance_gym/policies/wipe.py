@@ -13,19 +13,21 @@ Both share phase 1 and the stroke speed:
 ``stationary-goal`` (the thesis's stationary goal, §5.2): the goal depth is fixed from what a user
 "knows": a rigid table at the nominal height. The force K_P (x - x_d) on a rigid table is target force
 at the depth ``D = force_target / K_P`` (3.3 cm for 5 N) below the nominal top.
-2. press: x_d descends at 5 cm/s to D below the nominal top and stays at that depth; after 25 env
+2. press: x_d descends at 2.5 cm/s to D below the nominal top and stays at that depth; after 25 env
    steps (0.5 s) at that depth,
 3. stroke: x_d moves along the stroke at 5 cm/s, at the same fixed depth, to 3 cm past the stroke end.
 On the real surface the force is the series model ``K_P k_s / (K_P + k_s) (D + h)`` (h the height
 offset): too light on a soft or low table, too hard on a high one.
 
 ``moving-goal`` (the thesis's moving goal, §4.3, applied to the normal force):
-2. press: x_d descends at 5 cm/s until the measured normal force exceeds 0.3 N; from then on the goal
-   depth is set from the HAND, not from the table: ``x_d = x_e - lambda n`` (n the surface normal,
+2. press: x_d descends at 2.5 cm/s until the measured normal force exceeds 0.3 N; from then on the
+   goal depth is set from the HAND, not from the table: ``x_d = x_e - lambda n`` (n the surface normal,
    x_e the hand), so that at rest the hand pushes ``K_P lambda`` whatever the height and the stiffness;
-   ``lambda`` starts at ``force_target / K_P`` and integrates the measured force error,
+   ``lambda`` ramps (1 mm per env step) from the goal's lead at the first touch to
+   ``force_target / K_P``, then integrates the measured force error,
    ``lambda += 0.3 (force_target - F_n) / K_P`` per env step (the wrench corrects what the static
-   model misses: friction, the surface's motion). Once |F_n - force_target| < 0.4 tolerance for 5
+   model misses: friction, the surface's motion; a single sample under 0.3 N, the light plate
+   bouncing off the tip, is skipped). Once |F_n - force_target| < 0.4 tolerance for 5
    consecutive env steps,
 3. stroke: x_d advances along the stroke at 5 cm/s while the force is inside 0.8 of the band (it holds
    still, servoing the depth, while it is not), to 3 cm past the stroke end.
@@ -76,7 +78,7 @@ class _WipePolicy(ScriptedPolicy):
     approach_height = 0.03  # m above the nominal top
     lead_in = 0.005  # m before the stroke start
     overshoot = 0.03  # m past the stroke end
-    press_speed = 0.001  # m per env step (5 cm/s)
+    press_speed = 0.0005  # m per env step (2.5 cm/s): slow enough that the first touch stays under the torque limits
     stroke_speed = 0.001  # m per env step (5 cm/s)
     slow_speed = 0.01  # m/s
 
@@ -132,6 +134,7 @@ class MovingGoalPolicy(_WipePolicy):
     ready_steps = 5
     hold_fraction = 0.8  # of the tolerance: outside it the stroke pauses
     max_depth = 0.08  # m: lambda never exceeds this (x_d stays within 0.10 m of the hand)
+    ramp_step = 0.001  # m per env step: lambda's ramp after the first touch
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = WipeObservation(obs)
@@ -146,13 +149,19 @@ class MovingGoalPolicy(_WipePolicy):
         if not self.touched:
             if ob.normal_force > self.contact_force:
                 self.touched = True
-                self.lam = ob.force_target / KP
+                # lambda starts at the goal's current lead below the hand and ramps to force_target / K_P
+                self.lam_ramp = max(ob.height(ob.hand_pos) - self.h_goal, 0.0)
+                self.lam_i = 0.0
             else:
                 self.h_goal -= self.press_speed
                 return self.action_towards(ob, ob.stroke_point(self.s_goal, self.h_goal), self.rot)
         error = ob.force_target - ob.normal_force
-        if ob.normal_force > self.contact_force:  # a one-sample drop to 0 is the light plate bouncing: skip it
-            self.lam = float(np.clip(self.lam + self.gain * error / KP, 0.0, self.max_depth))
+        nominal = ob.force_target / KP
+        if self.lam_ramp < nominal:
+            self.lam_ramp = min(self.lam_ramp + self.ramp_step, nominal)
+        elif ob.normal_force > self.contact_force:  # a one-sample drop to 0 is the light plate bouncing: skip it
+            self.lam_i = float(np.clip(self.lam_i + self.gain * error / KP, -nominal, self.max_depth - nominal))
+        self.lam = self.lam_ramp + self.lam_i
         if self.phase == 2:
             self.ready = self.ready + 1 if abs(error) < self.ready_fraction * ob.force_tolerance else 0
             if self.ready >= self.ready_steps:

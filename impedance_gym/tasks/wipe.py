@@ -124,7 +124,7 @@ class WipeTask(Task):
 
     ## Episode End
     Terminated on success, or as a failure once the contact force exceeds ``max_force`` (50 N by default;
-    ``info["force_limit_exceeded"]``, no success bonus); truncated after 500 steps (10 s at 50 Hz, the
+    ``info["force_limit_exceeded"]``, no success bonus); truncated after 600 steps (12 s at 50 Hz, the
     registered ``max_episode_steps``), or at once if the physics becomes unstable (NaN/Inf or a MuJoCo
     bad-qacc warning), then with ``info["unstable"] = True`` and the last finite observation.
 
@@ -466,7 +466,7 @@ def wipe_report(ctx) -> str:
 
 
 WipeEnv = register_task(
-    WipeTask, env_id="Wipe-v0", max_episode_steps=500, policies="impedance_gym.policies.wipe",
+    WipeTask, env_id="Wipe-v0", max_episode_steps=600, policies="impedance_gym.policies.wipe",
     experiments=(Experiment("wipe", "Wipe-v0", "5.2 (moving goal; here on the normal force)", (-0.01, 0.01), "m",
                             "wipe_demo.png", kwargs={"stiffness": 5000.0}, param="height_offset",
                             phases={2: "press", 3: "stroke starts"}, report=wipe_report),),
