@@ -437,6 +437,7 @@ def wipe_report(ctx) -> str:
     worst = 100 * max(abs(d) for d in (*diff_k, *diff_h))
     moving = [bool(v) for res in (res_k, res_h) for v in res[res["policy"] == "moving-goal"]["is_success"]]
     odd = [*(f"k = {v}" for v in odd_k), *(f"h = {v}" for v in odd_h)]
+    peak = max(float(res[res["policy"] == "moving-goal"]["peak_force"].max()) for res in (res_k, res_h))
     text = [
         "## Wipe-v0: normal force in a band on a table of unknown height and stiffness\n",
         "The pad (the probe tip) wipes a 0.20 m stroke and must hold 5 +- 1 N along >= 90 % of it. At rest the "
@@ -456,11 +457,12 @@ def wipe_report(ctx) -> str:
         f"series model at every point; the moving goal succeeded in {sum(moving)} of {len(moving)} "
         "episodes. Where the stationary goal's success is not what the model's mean force predicts: "
         + ("; ".join(odd) if odd else "nowhere") + ". The force along the stroke fluctuates by about +-0.5 N "
-        "(stick-slip of the pad on the sheared mat), so a model force near a band edge fails part of the stroke. "
+        "in the demo figure (stick-slip of the pad on the sheared mat), so a model force near a band edge "
+        "fails part of the stroke. "
         "With K_P = 150 N/m a +-1 cm height error alone moves the force by only +-1.5 N: the arm's compliance "
         "dominates on a stiff table, and the band (+-1 N) is set narrower than the +-3 N of the issue for that "
-        "reason. The moving goal's peak force is its first touch (7-8 N, before the stroke starts), not the "
-        "stroke.\n",
+        f"reason. The moving goal's peak force (at most {peak:.1f} N over both sweeps) is its first touch, before "
+        "the stroke starts.\n",
     ]
     return "\n".join(text)
 
