@@ -9,9 +9,9 @@
   rest, and the joint range (10 cm) is the rigid table underneath. Two stiff shear springs (3000 N/m, x and
   y) give the plate the give of a mat under the pad: with static friction a laterally rigid contact would
   close the impedance law's force feedback through a rigid constraint (see assets/knob_turn.xml), and the
-  pad chattered. The probe-surface contact is an explicit pair with a 10 ms solref (about 70 kN/m at the
-  light plate, 0.2 % of the series compliance at K_P = 150 N/m; a 2 ms one made the 50 g plate bounce off
-  the tip), so that the normal force is the spring's k_s times the deflection: a
+  pad chattered. The probe-surface contact is an explicit pair with a 10 ms solref (a 2 ms one made the 50 g
+  plate bounce off the tip; the 10 ms contact's own compliance still moves the static force by < 0.1 %,
+  tests/test_wipe.py), so that the normal force is the spring's k_s times the deflection: a
   MuJoCo contact solref with negative values (-stiffness, -damping) is NOT a stiffness in N/m (it is an
   acceleration gain per unit of the contact's effective mass, scaled by solimp's d^2/(1-d), so its N/m value
   would change with the arm's posture along the stroke); a spring joint is exact.
