@@ -149,6 +149,7 @@ class WipeTask(Task):
     observation_size = 13
     progress = ProgressMetric("stroke_coverage", "stroke wiped in band", "%", 100.0)
     track_abs_max = ("normal_force",)
+    property_ranges = {"stiffness": (300.0, 3000.0), "height_offset": (-0.01, 0.01)}
 
     def __init__(
         self,
