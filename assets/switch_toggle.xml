@@ -30,6 +30,8 @@
   </asset>
 
   <worldbody>
+    <!-- closeup: the switch from the robot's right, level with the desk (camera="closeup") -->
+    <camera name="closeup" mode="fixed" pos="0.62 -0.16 0.78" xyaxes="1 0 0 0 0.4008 0.9162" fovy="40"/>
     <body name="desk" pos="0.62 0 0.70">
       <geom name="desk_top" type="box" size="0.25 0.35 0.02" pos="0 0 -0.02" material="desk"
             contype="0" conaffinity="0"/>

@@ -332,3 +332,37 @@ def test_render_frame_shows_the_switch():
     frame = env.render()
     env.close()
     assert frame.shape == (120, 160, 3) and frame.std() > 10
+
+
+# -- the thesis-style experiment -----------------------------------------------------------------------------
+def test_demo_switch_task(tmp_path, capsys):
+    from impedance_gym.cli import main
+
+    assert main(["demo", "--task", "switch", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "SwitchToggle-v0" in out and "matches the thesis" in out
+    assert (tmp_path / "switch_toggle_demo.png").stat().st_size > 10_000
+
+
+def test_static_model_matches_the_stationary_goal_where_it_stalls_on_the_stop():
+    """The static model's stall for a stiff switch (on the stop) and its push-through for a light one."""
+    assert sw.static_prediction(0.01, 0.35) is None
+    assert sw.static_prediction(0.16, 0.35) == pytest.approx(-0.175)
+    info, _ = run_policy("stationary-goal", detent_torque=0.16)
+    assert not info["toggled"] and info["rocker_angle"] == pytest.approx(-0.175, abs=0.002)
+    # the hand's torque on the stop: the static model's push (K_P in series with the face, 15 mm out)
+    stiff = 1.0 / (1.0 / 150.0 + 1.0 / sw.PAD_STIFFNESS)
+    push = stiff * (float(sw.surface_height(-0.175)) + sw.stationary_goal_depth())
+    assert info["hand_torque"] == pytest.approx(push * sw.PRESS_ARM, rel=0.05)
+
+
+def test_report_section(tmp_path):
+    from impedance_gym.evaluation.report import ReportContext
+    from impedance_gym.registration import experiments
+
+    ctx = ReportContext(tmp_path, tmp_path / "runs", 1, 2, False)
+    text = experiments()["switch"].report(ctx)
+    assert "SwitchToggle-v0" in text and "felt detent" in text
+    # one row per swept detent torque in the analytic table, with the formula's value beside the measurement
+    for detent in sw.REPORT_DETENTS:
+        assert f"\n| {detent:g} | " in text

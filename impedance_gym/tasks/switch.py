@@ -10,7 +10,7 @@ import numpy as np
 
 from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
-from impedance_gym.tasks.base import ProgressMetric, Task, sample
+from impedance_gym.tasks.base import Experiment, ProgressMetric, Task, sample
 from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 SWITCH_NOMINAL_POS = np.array([0.62, 0.0, 0.70])  # world position of the switch mount (desk top)
@@ -24,6 +24,8 @@ PRESS_ARM = 0.015  # m: the press point (site press_point) from the pivot along 
 PADDLE_TOP = 0.006  # m: the paddle's top face above the pivot (rocker frame)
 PAD_STIFFNESS = 5000.0  # N/m: the paddle face's give (slide joint paddle_give)
 
+SPRING_ARM = 0.004  # m: tendon site on the rocker above the pivot (site spring_rocker)
+SPRING_ANCHOR = 0.020  # m: fixed tendon anchor below the pivot (site spring_anchor)
 PRELOAD_FRACTION = 0.25  # tendon stretch at a stop, as a fraction of the extra stretch at the centre
 ON_FRACTION = 0.9  # on: the rocker angle >= 90 % of the half throw (the +x stop)
 RELEASE_CLEARANCE = 0.005  # m: released: the probe tip at least this far from the paddle
@@ -114,6 +116,12 @@ class SwitchToggleTask(Task):
     realises them in ``info["env_stiffness"]``). A goal placed once either stalls before the detent (too
     shallow for a stiff switch) or snaps through and keeps pressing the paddle on its end stop; the
     ``moving-goal`` script presses until the force collapses past the detent, then retracts.
+    Per-step ``info`` also holds ``rocker_angle`` (rad), ``spring_torque`` (the tendon's torque on the hinge,
+    MuJoCo's ``qfrc_spring``), ``predicted_torque`` (the formula's resisting torque ``-tau`` at the current
+    angle), ``hand_torque`` (the moment of the measured wrench about the hinge axis: moment about the tip
+    plus ``(tip - pivot) x force``; it equals ``predicted_torque`` in a quasi-static press), ``press_torque_max``
+    (its largest value this episode with the rocker between its off stop and the centre: the detent as the
+    hand felt it) and ``tip_clearance`` (m). The scene adds a ``closeup`` camera on the switch.
 
     ## Action Space
     * ``goal_delta`` (default): ``Box(-1, 1, (6,))``. ``a[:3] * 0.01`` m is added to the goal position,
@@ -220,6 +228,7 @@ class SwitchToggleTask(Task):
         press = m.site_pos[self.site_id("press_point")]
         _, _, pad = sim.joint("paddle_give")
         if not (math.isclose(float(m.body_pos[self._rocker][2]), PIVOT_HEIGHT)
+                and math.isclose(self.spring_arm, SPRING_ARM) and math.isclose(self.spring_anchor, SPRING_ANCHOR)
                 and np.allclose(press, (PRESS_ARM, 0.0, PADDLE_TOP))
                 and math.isclose(float(m.jnt_stiffness[m.dof_jntid[pad]]), PAD_STIFFNESS)):  # fmt: skip
             raise ValueError(f"{self.scene_file}: the rocker geometry differs from tasks/switch.py's constants")
@@ -359,7 +368,89 @@ class SwitchToggleTask(Task):
         return {}, info
 
 
+# -- the thesis-style experiment: stationary vs moving goal over the detent torque --------------------------
+REPORT_DETENTS = (0.01, 0.02, 0.04, 0.08, 0.12, 0.16)  # N m
+FIXED_POSE = {"switch_pos_range": (0.0, 0.0, 0.0)}
+
+
+def stationary_goal_depth(half_throw: float = 0.175) -> float:
+    """Where the stationary-goal script puts x_d: below the press point's centre position (m)."""
+    from impedance_gym.policies.switch import NOMINAL_HALF_THROW, PRESS_DEPTH
+
+    del half_throw  # the script knows only the nominal throw
+    return PRESS_ARM * math.sin(NOMINAL_HALF_THROW) + PRESS_DEPTH
+
+
+def static_prediction(detent_torque: float, throw: float) -> float | None:
+    """The static model's stall angle for the stationary goal (rad), or None if it should push through."""
+    half = 0.5 * throw
+    arm, anchor = SPRING_ARM, SPRING_ANCHOR
+    rest = rest_length_for(half, arm, anchor)
+    stiffness = detent_torque / detent_profile(half, rest, arm, anchor)[1]
+    return press_equilibrium(stationary_goal_depth(), stiffness, rest, arm, anchor, half)
+
+
+def _report(ctx) -> str:
+    """The report section: a detent-torque sweep, the analytic detent and static stall beside the measurement."""
+    results, summary = ctx.sweep("SwitchToggle-v0", "detent_torque", REPORT_DETENTS, "switch_sweep",
+                                 env_kwargs=FIXED_POSE)  # fmt: skip
+    lines = [
+        "\n## SwitchToggle-v0: an over-centre light switch (new task; the moving goal of thesis §4.3.1)\n",
+        "A rocker on a hinge with a stretched spring (a MuJoCo spatial tendon, stiffness k and rest length L0)",
+        "from a site a = 4 mm above the pivot to an anchor c = 20 mm below it: tau(theta) = k (L - L0) a c",
+        "sin(theta) / L with L = sqrt(a^2 + c^2 + 2 a c cos(theta)). A press from the off stop meets a resisting",
+        "torque that rises to the detent peak, falls to zero at the centre and then snaps the rocker over. The",
+        f"sweep varies the detent peak torque (throw {0.35:g} rad, fixed pose; {ctx.episodes} episodes per point,",
+        "no force limit). Success: the rocker on and the probe at least 5 mm off the paddle.\n",
+        ctx.table(summary, "detent_torque", "N m", {"mean_time_to_success": "mean time to success (s)"}),
+        "\nAnalytic prediction beside the measurement. *Felt detent*: the moving goal's largest measured",
+        "moment about the hinge (wrench moment about the tip + (tip - pivot) x force) while the rocker is between",
+        "its off stop and the centre (mean over episodes), against the formula's peak. *Static model*: a goal",
+        f"{1e3 * stationary_goal_depth():.1f} mm below the press point's centre position pushing straight down",
+        "through K_P = 150 N/m in series with the paddle face (5000 N/m) at 15 mm from the pivot: where it stops",
+        "the rocker (rad), or 'through' if it out-pushes the spring; beside it what the stationary goal did.\n",
+        "| detent (N m) | felt detent, moving goal (N m) | difference | static model, stationary goal | "
+        "stationary goal toggled | stationary final angle (rad) | its final hand torque vs the spring's there (N m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    disagreements = []
+    for detent in REPORT_DETENTS:
+        rows = results[(results["detent_torque"] == detent)]
+        moving, still = rows[rows["policy"] == "moving-goal"], rows[rows["policy"] == "stationary-goal"]
+        felt = float(moving["press_torque_max"].mean())
+        predicted = static_prediction(detent, 0.35)
+        toggled = float(still["toggled"].mean())
+        angle = float(still["rocker_angle"].mean())
+        stalled = still[~still["toggled"].astype(bool)]
+        balance = "-"
+        if len(stalled):
+            on_stop = bool((stalled["rocker_angle"] < -0.175 + 0.002).all())
+            balance = (f"{stalled['hand_torque'].mean():.4f} vs {stalled['predicted_torque'].mean():.4f}"
+                       + (" (on the stop, which takes the rest)" if on_stop else ""))  # fmt: skip
+        model = "through" if predicted is None else f"stalls at {predicted:.3f}"
+        lines.append(f"| {detent:g} | {felt:.4f} | {100 * (felt / detent - 1):+.1f} % | {model} | "
+                     f"{toggled:.2f} | {angle:.3f} | {balance} |")  # fmt: skip
+        if (predicted is None) != (toggled > 0.5):
+            disagreements.append(f"{detent:g} N m (static model: {model}; the stationary goal "
+                                 f"{'toggled' if toggled > 0.5 else 'stalled'})")  # fmt: skip
+    lines.append("")
+    lines.append("The felt detent is the formula's plus what moving the rocker costs: it turns while pressed "
+                 "(damping 0.002 N m s/rad at 0.3-1 rad/s adds 0.0006-0.002 N m), most visible at the smallest "
+                 "detents, where the first touch (K_P lambda = 0.75 N at 15 mm) already exceeds the detent; a "
+                 "felt detent below the formula would mean the last rise of lambda carried the rocker over "
+                 "between two 50 Hz samples.")  # fmt: skip
+    if disagreements:
+        lines.append("Disagreements of the static model with the stationary goal: " + "; ".join(disagreements)
+                     + ". The script moves x_d to its target at 0.2 m/s, so the hand reaches the paddle moving "
+                     "and its impact carries the rocker further than the static balance.")  # fmt: skip
+    else:
+        lines.append("The static model predicts every stationary-goal outcome (stall or push-through).")
+    return "\n".join(lines) + "\n"
+
+
 SwitchToggleEnv = register_task(
     SwitchToggleTask, env_id="SwitchToggle-v0", max_episode_steps=400, policies="impedance_gym.policies.switch",
-    experiments=(),
+    experiments=(Experiment("switch", "SwitchToggle-v0", "4.3.1", (0.02, 0.12), "N m", "switch_toggle_demo.png",
+                            kwargs=FIXED_POSE, phases={2: "press starts", 3: "retract starts"},
+                            param="detent_torque", report=_report),),
 )  # fmt: skip
