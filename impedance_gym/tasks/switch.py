@@ -370,14 +370,14 @@ class SwitchToggleTask(Task):
 
 # -- the thesis-style experiment: stationary vs moving goal over the detent torque --------------------------
 REPORT_DETENTS = (0.01, 0.02, 0.04, 0.08, 0.12, 0.16)  # N m
+REPORT_THROW = 0.35  # rad
 FIXED_POSE = {"switch_pos_range": (0.0, 0.0, 0.0)}
 
 
-def stationary_goal_depth(half_throw: float = 0.175) -> float:
-    """Where the stationary-goal script puts x_d: below the press point's centre position (m)."""
+def stationary_goal_depth() -> float:
+    """Where the stationary-goal script puts x_d: this far below the press point's centre position (m)."""
     from impedance_gym.policies.switch import NOMINAL_HALF_THROW, PRESS_DEPTH
 
-    del half_throw  # the script knows only the nominal throw
     return PRESS_ARM * math.sin(NOMINAL_HALF_THROW) + PRESS_DEPTH
 
 
@@ -393,15 +393,15 @@ def static_prediction(detent_torque: float, throw: float) -> float | None:
 def _report(ctx) -> str:
     """The report section: a detent-torque sweep, the analytic detent and static stall beside the measurement."""
     results, summary = ctx.sweep("SwitchToggle-v0", "detent_torque", REPORT_DETENTS, "switch_sweep",
-                                 env_kwargs=FIXED_POSE)  # fmt: skip
+                                 env_kwargs={**FIXED_POSE, "throw": REPORT_THROW})  # fmt: skip
     lines = [
         "\n## SwitchToggle-v0: an over-centre light switch (new task; the moving goal of thesis §4.3.1)\n",
         "A rocker on a hinge with a stretched spring (a MuJoCo spatial tendon, stiffness k and rest length L0)",
         "from a site a = 4 mm above the pivot to an anchor c = 20 mm below it: tau(theta) = k (L - L0) a c",
         "sin(theta) / L with L = sqrt(a^2 + c^2 + 2 a c cos(theta)). A press from the off stop meets a resisting",
         "torque that rises to the detent peak, falls to zero at the centre and then snaps the rocker over. The",
-        f"sweep varies the detent peak torque (throw {0.35:g} rad, fixed pose; {ctx.episodes} episodes per point,",
-        "no force limit). Success: the rocker on and the probe at least 5 mm off the paddle.\n",
+        f"sweep varies the detent peak torque (throw {REPORT_THROW:g} rad, fixed pose; {ctx.episodes} episodes per",
+        "point, no force limit). Success: the rocker on and the probe at least 5 mm off the paddle.\n",
         ctx.table(summary, "detent_torque", "N m", {"mean_time_to_success": "mean time to success (s)"}),
         "\nAnalytic prediction beside the measurement. *Felt detent*: the moving goal's largest measured",
         "moment about the hinge (wrench moment about the tip + (tip - pivot) x force) while the rocker is between",
@@ -418,13 +418,13 @@ def _report(ctx) -> str:
         rows = results[(results["detent_torque"] == detent)]
         moving, still = rows[rows["policy"] == "moving-goal"], rows[rows["policy"] == "stationary-goal"]
         felt = float(moving["press_torque_max"].mean())
-        predicted = static_prediction(detent, 0.35)
+        predicted = static_prediction(detent, REPORT_THROW)
         toggled = float(still["toggled"].mean())
         angle = float(still["rocker_angle"].mean())
         stalled = still[~still["toggled"].astype(bool)]
         balance = "-"
         if len(stalled):
-            on_stop = bool((stalled["rocker_angle"] < -0.175 + 0.002).all())
+            on_stop = bool((stalled["rocker_angle"] < -REPORT_THROW / 2 + 0.002).all())
             balance = (f"{stalled['hand_torque'].mean():.4f} vs {stalled['predicted_torque'].mean():.4f}"
                        + (" (on the stop, which takes the rest)" if on_stop else ""))  # fmt: skip
         model = "through" if predicted is None else f"stalls at {predicted:.3f}"
