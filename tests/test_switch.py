@@ -366,3 +366,4 @@ def test_report_section(tmp_path):
     # one row per swept detent torque in the analytic table, with the formula's value beside the measurement
     for detent in sw.REPORT_DETENTS:
         assert f"\n| {detent:g} | " in text
+    assert (tmp_path / "switch_torque_curve.png").stat().st_size > 10_000

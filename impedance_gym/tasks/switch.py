@@ -390,10 +390,66 @@ def static_prediction(detent_torque: float, throw: float) -> float | None:
     return press_equilibrium(stationary_goal_depth(), stiffness, rest, arm, anchor, half)
 
 
+def _torque_figure(path, detents=(0.04, 0.12)) -> dict[float, float]:
+    """The torque-angle curve: formula, the scene's qfrc_spring, and the moving goal's measured hand torque.
+
+    Returns, per detent torque, the largest |hand torque - formula| over the moving goal's env steps with the
+    rocker between its off stop and the detent peak, as a fraction of the detent torque.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    deviation = {}
+    for detent, colour in zip(detents, ("tab:blue", "tab:red"), strict=False):
+        env, policy = make_env_and_policy("SwitchToggle-v0", "moving-goal",
+                                          {**FIXED_POSE, "throw": REPORT_THROW, "detent_torque": detent})  # fmt: skip
+        try:
+            trace = run_episode(env, policy, 0, record=True).trace
+            task, m = env.unwrapped.task, env.unwrapped.model
+            half = task.half_throw
+            grid = np.linspace(-half, half, 201)
+            ax.plot(np.degrees(grid), -task.spring_torque(grid), color=colour, lw=1.2,
+                    label=f"formula -tau(theta), detent {detent:g} N m")  # fmt: skip
+            data = mujoco.MjData(m)
+            samples = np.linspace(-half, half, 15)
+            scene = []
+            for theta in samples:
+                data.qpos[task._qadr] = theta
+                mujoco.mj_forward(m, data)
+                scene.append(-data.qfrc_spring[task._dof])
+            ax.plot(np.degrees(samples), scene, "o", mfc="none", color=colour, ms=6,
+                    label="scene: -qfrc_spring at fixed angles")  # fmt: skip
+            angle, hand = np.asarray(trace["rocker_angle"], float), np.asarray(trace["hand_torque"], float)
+            pressing = (angle > -half + OFF_STOP_MARGIN) & (angle < 0.0)
+            ax.plot(np.degrees(angle[pressing]), hand[pressing], "x", color=colour, ms=5,
+                    label="moving goal: measured wrench's moment about the hinge")  # fmt: skip
+            before = pressing & (angle <= task.detent_angle())  # the quasi-static part, up to the detent peak
+            error = np.abs(hand[before] + task.spring_torque(angle[before])) / detent
+            deviation[detent] = float(error.max()) if before.any() else math.nan
+        finally:
+            env.close()
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("rocker angle (deg; off stop left, on stop right)")
+    ax.set_ylabel("torque resisting the press (N m)")
+    ax.set_title("SwitchToggle-v0: the over-centre spring, formula vs scene vs measured")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return deviation
+
+
 def _report(ctx) -> str:
     """The report section: a detent-torque sweep, the analytic detent and static stall beside the measurement."""
     results, summary = ctx.sweep("SwitchToggle-v0", "detent_torque", REPORT_DETENTS, "switch_sweep",
                                  env_kwargs={**FIXED_POSE, "throw": REPORT_THROW})  # fmt: skip
+    deviation = _torque_figure(ctx.out / "switch_torque_curve.png")
     lines = [
         "\n## SwitchToggle-v0: an over-centre light switch (new task; the moving goal of thesis §4.3.1)\n",
         "A rocker on a hinge with a stretched spring (a MuJoCo spatial tendon, stiffness k and rest length L0)",
@@ -403,6 +459,15 @@ def _report(ctx) -> str:
         f"sweep varies the detent peak torque (throw {REPORT_THROW:g} rad, fixed pose; {ctx.episodes} episodes per",
         "point, no force limit). Success: the rocker on and the probe at least 5 mm off the paddle.\n",
         ctx.table(summary, "detent_torque", "N m", {"mean_time_to_success": "mean time to success (s)"}),
+        "\n![switch torque curve](switch_torque_curve.png)\n",
+        "The figure: the formula's resisting torque, the scene's spring torque (MuJoCo qfrc_spring with the",
+        "rocker set to fixed angles) and the moment of the measured wrench about the hinge at every env step of",
+        "a moving-goal episode while the rocker turns from its off stop towards the centre. Up to the detent",
+        "peak the measurement follows the formula to within "
+        + ", ".join(f"{100 * d:.1f} % of the detent at {k:g} N m" for k, d in deviation.items())
+        + " (largest difference over the env steps; the rocker's damping and inertia while it turns); the",
+        "crosses past the peak are samples during the snap, when the paddle accelerates away from the probe",
+        "and the static balance no longer holds.",
         "\nAnalytic prediction beside the measurement. *Felt detent*: the moving goal's largest measured",
         "moment about the hinge (wrench moment about the tip + (tip - pivot) x force) while the rocker is between",
         "its off stop and the centre (mean over episodes), against the formula's peak. *Static model*: a goal",
