@@ -108,10 +108,13 @@ class SwitchToggleTask(Task):
     (:mod:`impedance_gym.controller`); the policy moves the desired pose x_d. The switch is bistable: a
     stretched spring (MuJoCo spatial tendon ``toggle_spring``, site 4 mm above the pivot on the rocker to an
     anchor 20 mm below it) pulls across the pivot, holding the rocker on whichever end stop it is nearer.
-    Pressing the raised (+x) end 15 mm from the pivot, the hand meets the spring torque
-    ``tau(theta) = k (L - L0) a c sin(theta) / L`` (``L = sqrt(a^2 + c^2 + 2 a c cos(theta))``): it rises from
-    the holding torque at the off stop to the detent peak (about a third of the way to the centre), falls to
-    zero at the centre and then snaps the rocker onto the on stop. The detent peak torque and the throw are
+    The spring is a tendon because MuJoCo evaluates it inside every 1 ms physics step; the task's hooks run
+    once per 20 ms env step (the substeps never call task code), too coarse for a computed over-centre torque
+    on a rocker that snaps over in a few milliseconds. Pressing the raised (+x) end 15 mm from the pivot, the
+    hand meets the spring torque ``tau(theta) = k (L - L0) a c sin(theta) / L``
+    (``L = sqrt(a^2 + c^2 + 2 a c cos(theta))``): it rises from the holding torque at the off stop to the
+    detent peak (about a third of the way to the centre), falls to zero at the centre and then snaps the
+    rocker onto the on stop. The detent peak torque and the throw are
     hidden from the observation (``info["detent_torque"]``, ``info["throw"]``; the spring stiffness k that
     realises them in ``info["env_stiffness"]``). A goal placed once either stalls before the detent (too
     shallow for a stiff switch) or snaps through and keeps pressing the paddle on its end stop; the
