@@ -165,6 +165,30 @@ def test_measured_wrench_at_the_detent_peak_is_the_formula(detent, throw):
     assert min(t["ee_wrench"][:3] @ sw.PRESS_DIRECTION for t in trace[snap - 1:snap + 2]) < 0.3 * push
 
 
+def test_contact_never_opens_during_a_press_at_physics_step_resolution():
+    """The probe-paddle contact under the impedance law: once the moving goal presses steadily, the contact stays
+    closed at every 1 ms physics step until the rocker passes the centre (it opens at the snap, and at the first
+    touch's bounce before that)."""
+    env = make(detent_torque=0.08, frame_skip=1, max_episode_steps=8000)
+    policy = make_policy("moving-goal", env)
+    u = env.unwrapped
+    obs, info = env.reset(seed=0)
+    zero = np.zeros(6, dtype=np.float32)
+    closed, openings, steady = 0, 0, False
+    for k in range(8000):
+        # the policy at its 50 Hz, x_d held in between (goal_delta zero)
+        obs, _, terminated, truncated, info = env.step(policy(obs, info) if k % 20 == 0 else zero)
+        touching = u.data.ncon > 0
+        steady = steady or policy.rest_force > 0.0  # a steady press has been seen
+        if steady and info["rocker_angle"] < 0.0:
+            closed += touching
+            openings += not touching
+        if terminated or truncated or policy.phase == 3:
+            break
+    assert policy.phase == 3 and info["toggled"]
+    assert closed > 1000 and openings == 0
+
+
 # -- the scripted policies over a sweep of the hidden mechanism ------------------------------------------
 SWEEP = [(0.01, 0.35), (0.02, 0.2), (0.04, 0.35), (0.08, 0.5), (0.12, 0.35), (0.16, 0.6)]
 
