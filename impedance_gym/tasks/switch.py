@@ -23,6 +23,7 @@ PIVOT_HEIGHT = 0.010  # m: the hinge above the mount
 PRESS_ARM = 0.015  # m: the press point (site press_point) from the pivot along the rocker
 PADDLE_TOP = 0.006  # m: the paddle's top face above the pivot (rocker frame)
 PAD_STIFFNESS = 5000.0  # N/m: the paddle face's give (slide joint paddle_give)
+PROBE_RADIUS = 0.005  # m: the probe's round end (geom probe of baxter_arm.xml; site ee is its lowest point)
 
 SPRING_ARM = 0.004  # m: tendon site on the rocker above the pivot (site spring_rocker)
 SPRING_ANCHOR = 0.020  # m: fixed tendon anchor below the pivot (site spring_anchor)
@@ -80,19 +81,33 @@ def surface_height(theta, x: float = PRESS_ARM):
     return -along * np.sin(theta) + PADDLE_TOP * (np.cos(theta) - 1.0)
 
 
+def static_hand_torque(theta, depth: float, kp: float = 150.0):
+    """The static model's torque (N m) about the hinge of a hand whose goal is ``depth`` below the press point's
+    centre position, pressing straight down on the paddle at rocker angle ``theta``.
+
+    The probe tip stays above the press point's centre position (horizontal distance PRESS_ARM from the pivot);
+    its round end (PROBE_RADIUS) touches the tilted paddle ``r sin(-theta)`` further out, at
+    ``x_c = PRESS_ARM - r sin(theta)``, and ``r (1 - cos(theta))`` above the tip. The push is
+    ``F = K (surface_height(theta, x_c) - r (1 - cos(theta)) + depth)`` with ``K`` = K_P in series with the
+    paddle face (PAD_STIFFNESS), vertical (the hand's lateral impedance holds it over the press point), and its
+    torque ``x_c F``. Left out: the contact's own penetration (0.1-0.2 mm at 5 N) and friction.
+    """
+    stiff = 1.0 / (1.0 / kp + 1.0 / PAD_STIFFNESS)
+    contact_x = PRESS_ARM - PROBE_RADIUS * np.sin(theta)
+    push = stiff * (surface_height(theta, contact_x) - PROBE_RADIUS * (1.0 - np.cos(theta)) + depth)
+    return contact_x * push
+
+
 def press_equilibrium(depth: float, stiffness: float, rest_length: float, arm: float, anchor: float,
                       half_throw: float, kp: float = 150.0, n: int = 20001) -> float | None:  # fmt: skip
     """Where a goal ``depth`` below the press point's centre position stops the rocker (static model), or None.
 
-    Quasi-static, the hand pressing straight down at the press point's horizontal distance PRESS_ARM: its force
-    is ``F = K (surface_height(theta) + depth)`` with ``K`` = K_P in series with the paddle face (PAD_STIFFNESS),
-    its torque about the hinge ``PRESS_ARM F``. The rocker leaves the off stop and turns until that torque
-    meets the spring's resisting torque ``-spring_torque(theta)``: the first angle from the off stop where
-    it does is the equilibrium (returned, rad). None if the hand out-pushes the spring up to the centre.
+    Quasi-static: the rocker leaves the off stop and turns until the hand's torque (:func:`static_hand_torque`)
+    meets the spring's resisting torque ``-spring_torque(theta)``; the first angle from the off stop where it
+    does is the equilibrium (returned, rad). None if the hand out-pushes the spring up to the centre.
     """
-    stiff = 1.0 / (1.0 / kp + 1.0 / PAD_STIFFNESS)
     theta = np.linspace(-half_throw, 0.0, n)
-    available = PRESS_ARM * stiff * (surface_height(theta) + depth)
+    available = static_hand_torque(theta, depth, kp)
     resisting = -spring_torque(theta, stiffness, rest_length, arm, anchor)
     short = np.flatnonzero(available <= resisting)
     return float(theta[short[0]]) if short.size else None
@@ -233,7 +248,8 @@ class SwitchToggleTask(Task):
         if not (math.isclose(float(m.body_pos[self._rocker][2]), PIVOT_HEIGHT)
                 and math.isclose(self.spring_arm, SPRING_ARM) and math.isclose(self.spring_anchor, SPRING_ANCHOR)
                 and np.allclose(press, (PRESS_ARM, 0.0, PADDLE_TOP))
-                and math.isclose(float(m.jnt_stiffness[m.dof_jntid[pad]]), PAD_STIFFNESS)):  # fmt: skip
+                and math.isclose(float(m.jnt_stiffness[m.dof_jntid[pad]]), PAD_STIFFNESS)
+                and math.isclose(float(m.geom_size[self._id(mujoco.mjtObj.mjOBJ_GEOM, "probe")][0]), PROBE_RADIUS)):
             raise ValueError(f"{self.scene_file}: the rocker geometry differs from tasks/switch.py's constants")
 
     # -- the hidden mechanism ----------------------------------------------------------------------
@@ -475,7 +491,8 @@ def _report(ctx) -> str:
         "moment about the hinge (wrench moment about the tip + (tip - pivot) x force) while the rocker is between",
         "its off stop and the centre (mean over episodes), against the formula's peak. *Static model*: a goal",
         f"{1e3 * stationary_goal_depth():.1f} mm below the press point's centre position pushing straight down",
-        "through K_P = 150 N/m in series with the paddle face (5000 N/m) at 15 mm from the pivot: where it stops",
+        "through K_P = 150 N/m in series with the paddle face (5000 N/m), the probe's round end touching the",
+        "tilted paddle about 15 mm from the pivot (static_hand_torque): where it stops",
         "the rocker (rad), or 'through' if it out-pushes the spring; beside it what the stationary goal did.\n",
         "| detent (N m) | felt detent, moving goal (N m) | difference | static model, stationary goal | "
         "stationary goal toggled | stationary final angle (rad) | its final hand torque vs the spring's there (N m) |",
@@ -493,8 +510,10 @@ def _report(ctx) -> str:
         balance = "-"
         if len(stalled):
             on_stop = bool((stalled["rocker_angle"] < -REPORT_THROW / 2 + 0.002).all())
-            balance = (f"{stalled['hand_torque'].mean():.4f} vs {stalled['predicted_torque'].mean():.4f}"
-                       + (" (on the stop, which takes the rest)" if on_stop else ""))  # fmt: skip
+            balance = f"{stalled['hand_torque'].mean():.4f} vs {stalled['predicted_torque'].mean():.4f}"
+            if on_stop:
+                model_torque = float(static_hand_torque(-REPORT_THROW / 2, stationary_goal_depth()))
+                balance += f" (on the stop, which takes the rest; static model's hand torque {model_torque:.4f})"
         model = "through" if predicted is None else f"stalls at {predicted:.3f}"
         lines.append(f"| {detent:g} | {felt:.4f} | {100 * (felt / detent - 1):+.1f} % | {model} | "
                      f"{toggled:.2f} | {angle:.3f} | {balance} |")  # fmt: skip
