@@ -8,6 +8,7 @@ detent torque. Statics of a press: the moment of the measured wrench about the h
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import gymnasium as gym
@@ -151,12 +152,13 @@ def test_measured_wrench_at_the_detent_peak_is_the_formula(detent, throw):
     # before the peak each quasi-static step balances the spring (2 % of the detent)
     for t in off[:i]:
         assert t["hand_torque"] == pytest.approx(t["predicted_torque"], abs=0.02 * detent)
-    # the moment arm: the push along the press direction times the tip's horizontal distance from the pivot is
-    # the detent torque to within what the tilted paddle adds (friction along it, and the probe's round end
-    # touching r sin(theta) = 0.5 mm off its tip, the moment about the tip in the wrench): 5 %
+    # the moment arm: the probe's round end touches the tilted paddle r sin(-theta) beyond the tip, so the push
+    # along the press direction times that contact point's horizontal distance from the pivot is the detent
+    # torque, to within what friction along the tilted paddle adds (5 %)
     peak = off[i]
-    arm = (peak["ee_pose"][:3, 3] - task.pivot)[0]
-    assert arm == pytest.approx(sw.PRESS_ARM, abs=0.001)
+    tip_x = (peak["ee_pose"][:3, 3] - task.pivot)[0]
+    assert tip_x == pytest.approx(sw.PRESS_ARM, abs=0.001)
+    arm = tip_x - sw.PROBE_RADIUS * math.sin(peak["rocker_angle"])
     push = peak["ee_wrench"][:3] @ sw.PRESS_DIRECTION
     assert push * arm == pytest.approx(detent, rel=0.05)
     # past the peak: the rocker is on, and the hand's push collapsed as the paddle snapped away
