@@ -213,7 +213,7 @@ def test_stationary_goal_stalls_or_holds_the_paddle_down(detent, throw):
         # snapped through: it keeps pressing the paddle onto the on stop and never lets go
         assert info["switch_on"] and not info["released"]
         assert info["ee_wrench"][:3] @ sw.PRESS_DIRECTION > 0.2
-    elif info["rocker_angle"] < -info["throw"] / 2 + 0.002:
+    elif info["rocker_angle"] < -info["env_throw"] / 2 + 0.002:
         # stalled on the off stop: the hand's torque is short of the spring's holding torque (the stop takes the rest)
         assert 0.0 < info["hand_torque"] < info["predicted_torque"]
     else:
@@ -233,7 +233,7 @@ def test_policy_is_reused_across_episodes():
     policy = make_policy("moving-goal", env)
     results = [run_policy("moving-goal", seed=s, env=env, policy=policy)[0] for s in (0, 1, 2)]
     assert all(r["is_success"] for r in results)
-    assert len({r["detent_torque"] for r in results}) == 3
+    assert len({r["env_detent_torque"] for r in results}) == 3
 
 
 @pytest.mark.parametrize("action_mode", ["goal_absolute", "variable_impedance"])
@@ -297,7 +297,7 @@ def test_same_seed_same_trajectory_bit_for_bit(noise):
             trace.append(obs)
             if terminated or truncated:
                 break
-        return np.array(trace), (info["detent_torque"], info["throw"], info["rocker_angle"])
+        return np.array(trace), (info["env_detent_torque"], info["env_throw"], info["rocker_angle"])
 
     a, pa = rollout()
     b, pb = rollout()
@@ -309,12 +309,12 @@ def test_hidden_mechanism_is_sampled_per_reset_and_kept_out_of_the_observation()
     env = gym.make(ENV_ID, **RANDOMISED)
     seen = [env.reset(seed=s)[1] for s in range(5)]
     for key, (low, high) in (("detent_torque", RANDOMISED["detent_torque"]), ("throw", RANDOMISED["throw"])):
-        values = {info[key] for info in seen}
+        values = {info[f"env_{key}"] for info in seen}
         assert len(values) == 5 and all(low <= v <= high for v in values)
     u = env.unwrapped
     for info in seen[-1:]:
-        assert u.model.jnt_range[u.task._joint][1] == pytest.approx(info["throw"] / 2)
-        assert info["rocker_angle"] == pytest.approx(-info["throw"] / 2)
+        assert u.model.jnt_range[u.task._joint][1] == pytest.approx(info["env_throw"] / 2)
+        assert info["rocker_angle"] == pytest.approx(-info["env_throw"] / 2)
     # same seed, different mechanisms: the same observations and the same scripted actions before contact
     soft, stiff = make(detent_torque=0.01, throw=0.2), make(detent_torque=0.16, throw=0.6)
     runs = []

@@ -130,7 +130,7 @@ class SwitchToggleTask(Task):
     (``L = sqrt(a^2 + c^2 + 2 a c cos(theta))``): it rises from the holding torque at the off stop to the
     detent peak (about a third of the way to the centre), falls to zero at the centre and then snaps the
     rocker onto the on stop. The detent peak torque and the throw are
-    hidden from the observation (``info["detent_torque"]``, ``info["throw"]``; the spring stiffness k that
+    hidden from the observation (``info["env_detent_torque"]``, ``info["env_throw"]``; the spring stiffness k that
     realises them in ``info["env_stiffness"]``). A goal placed once either stalls before the detent (too
     shallow for a stiff switch) or snaps through and keeps pressing the paddle on its end stop; the
     ``moving-goal`` script presses until the force collapses past the detent, then retracts.
@@ -211,6 +211,7 @@ class SwitchToggleTask(Task):
     task_box = TASK_BOX
     observation_size = 10
     tracked_joints = ("rocker_hinge",)  # running max of the angle: the toggle latch
+    property_ranges = {"detent_torque": (0.02, 0.12), "throw": (0.25, 0.45)}
     progress = ProgressMetric("rocker_angle", "rocker angle", "deg", 180.0 / math.pi, episode_key="rocker_max_angle",
                               angle=True)  # fmt: skip
 
@@ -322,7 +323,8 @@ class SwitchToggleTask(Task):
         m.body_pos[self._base] = self.switch_pos
         data.qpos[self._qadr] = -half  # at rest on the off stop
         self.press_torque_max = 0.0
-        return {"detent_torque": self.detent_torque, "throw": self.throw, "env_stiffness": self.spring_stiffness}
+        return {"env_detent_torque": self.detent_torque, "env_throw": self.throw,
+                "env_stiffness": self.spring_stiffness}  # fmt: skip
 
     @property
     def max_angle(self) -> float:
@@ -379,8 +381,8 @@ class SwitchToggleTask(Task):
             "predicted_torque": -float(self.spring_torque(theta)),
             "press_torque_max": self.press_torque_max,
             "tip_clearance": clearance,
-            "detent_torque": self.detent_torque,
-            "throw": self.throw,
+            "env_detent_torque": self.detent_torque,
+            "env_throw": self.throw,
             "env_stiffness": self.spring_stiffness,
             "switch_pos": self.switch_pos.copy(),
         }
