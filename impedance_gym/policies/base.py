@@ -3,6 +3,8 @@ target goal pose into an action (through the env's :class:`impedance_gym.actions
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from impedance_gym import se3
@@ -93,3 +95,39 @@ class ScriptedPolicy:
         if dist > self.goal_speed:
             step *= self.goal_speed / dist
         return self.actions.encode(ob.goal_pos, ob.goal_rot, step, rot, self.grasp_command)
+
+
+class GraspingPolicy(ScriptedPolicy):
+    """What the grasping scripts share: phase 1, x_d to a pre-grasp pose ``approach_offset`` in front of the
+    handle along its approach axis (hand z along it); once the hand is there (``near``) and slow
+    (``slow_speed``), phase 2, x_d onto the handle, closing the hand within ``near`` of it."""
+
+    approach_offset = 0.06  # m in front of the handle
+    near = 0.003  # m
+    slow_speed = 0.01  # m/s
+
+    def reset(self) -> None:
+        super().reset()
+        self.grasp_command = -1.0
+
+    def approach_and_grasp(self, ob, handle_pos: np.ndarray, approach_axis: np.ndarray,
+                           rotation: Callable[[], np.ndarray]) -> np.ndarray | None:  # fmt: skip
+        """The action of phases 1-2; None once the observation reports the handle grasped (still phase 2:
+        the caller starts its next phase) or in a later phase. ``rotation()`` is read once, in phase 0."""
+        if self.phase == 0:
+            self.rot = rotation()
+            self.handle = handle_pos.copy()
+            self.pre_grasp = handle_pos - self.approach_offset * approach_axis
+            self.grasp_command = -1.0
+            self.phase = 1
+        speed = float(np.linalg.norm(ob.hand_vel))
+        if self.phase == 1:
+            if np.linalg.norm(ob.hand_pos - self.pre_grasp) < self.near and speed < self.slow_speed:
+                self.phase = 2
+            else:
+                return self.action_towards(ob, self.pre_grasp, self.rot)
+        if self.phase == 2 and not ob.grasped:
+            if np.linalg.norm(ob.hand_pos - self.handle) < self.near:
+                self.grasp_command = 1.0
+            return self.action_towards(ob, self.handle, self.rot)
+        return None

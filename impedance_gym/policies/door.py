@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_gym import se3
-from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
+from impedance_gym.policies.base import ArmObservation, GraspingPolicy
 from impedance_gym.tasks.door import DOOR_OBS
 
 
@@ -83,42 +83,21 @@ class DoorObservation(ArmObservation):
         return float(np.arctan2(np.cross(u, v) @ a, u @ v))
 
 
-class _DoorPolicy(ScriptedPolicy):
-    """Phases 1 (pre-grasp) and 2 (grasp), shared; subclasses implement ``open_door`` (phase 3 onward)."""
-
-    approach_offset = 0.06  # m in front of the knob
-    near = 0.003  # m
-    slow_speed = 0.01  # m/s
-
-    def reset(self) -> None:
-        super().reset()
-        self.grasp_command = -1.0
+class _DoorPolicy(GraspingPolicy):
+    """Phases 1 (pre-grasp, 6 cm in front of the knob) and 2 (grasp), shared; subclasses implement
+    ``open_door`` (phase 3 onward)."""
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = DoorObservation(obs)
-        if self.phase == 0:
-            self.rot = ob.grasp_rotation()
-            self.knob = ob.knob_pos.copy()
-            self.pre_grasp = ob.knob_pos - self.approach_offset * ob.knob_axis
-            self.grasp_command = -1.0
-            self.phase = 1
-        speed = float(np.linalg.norm(ob.hand_vel))
-        if self.phase == 1:
-            if np.linalg.norm(ob.hand_pos - self.pre_grasp) < self.near and speed < self.slow_speed:
-                self.phase = 2
-            else:
-                return self.action_towards(ob, self.pre_grasp, self.rot)
-        if self.phase == 2:
-            if ob.grasped:
-                self.start = ob.hand_pose()  # T_0: the hand pose at the grasp
-                self.start_angle = ob.door_angle
-                self.hinge_pos, self.hinge_axis = ob.hinge_pos.copy(), ob.hinge_axis.copy()
-                self.phase = 3
-                self.begin_opening(ob)
-            else:
-                if np.linalg.norm(ob.hand_pos - self.knob) < self.near:
-                    self.grasp_command = 1.0
-                return self.action_towards(ob, self.knob, self.rot)
+        action = self.approach_and_grasp(ob, ob.knob_pos, ob.knob_axis, ob.grasp_rotation)
+        if action is not None:
+            return action
+        if self.phase == 2:  # just grasped
+            self.start = ob.hand_pose()  # T_0: the hand pose at the grasp
+            self.start_angle = ob.door_angle
+            self.hinge_pos, self.hinge_axis = ob.hinge_pos.copy(), ob.hinge_axis.copy()
+            self.phase = 3
+            self.begin_opening(ob)
         return self.open_door(ob, info or {})
 
     def pose_at(self, angle: float) -> np.ndarray:

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from impedance_gym.policies.base import ArmObservation, ScriptedPolicy
+from impedance_gym.policies.base import ArmObservation, GraspingPolicy
 from impedance_gym.tasks.drawer import DRAWER_OBS
 
 KP = 150.0  # N/m: the arm's fixed translational stiffness (a property of the robot, not of the drawer)
@@ -61,41 +61,20 @@ class DrawerObservation(ArmObservation):
         return self.aligned_rotation(self.handle_axis)
 
 
-class _DrawerPolicy(ScriptedPolicy):
-    """Phases 1 (pre-grasp) and 2 (grasp), shared; subclasses implement ``pull`` (phase 3 onward)."""
-
-    approach_offset = 0.06  # m in front of the handle
-    near = 0.003  # m
-    slow_speed = 0.01  # m/s
-
-    def reset(self) -> None:
-        super().reset()
-        self.grasp_command = -1.0
+class _DrawerPolicy(GraspingPolicy):
+    """Phases 1 (pre-grasp, 6 cm in front of the handle) and 2 (grasp), shared; subclasses implement ``pull``
+    (phase 3 onward)."""
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = DrawerObservation(obs)
-        if self.phase == 0:
-            self.rot = ob.grasp_rotation()
-            self.handle = ob.handle_pos.copy()
-            self.pre_grasp = ob.handle_pos - self.approach_offset * ob.handle_axis
-            self.grasp_command = -1.0
-            self.phase = 1
-        speed = float(np.linalg.norm(ob.hand_vel))
-        if self.phase == 1:
-            if np.linalg.norm(ob.hand_pos - self.pre_grasp) < self.near and speed < self.slow_speed:
-                self.phase = 2
-            else:
-                return self.action_towards(ob, self.pre_grasp, self.rot)
-        if self.phase == 2:
-            if ob.grasped:
-                self.start = ob.hand_pos.copy()  # x_0: the hand at the grasp
-                self.axis = ob.pull_axis.copy()
-                self.phase = 3
-                self.begin_pull(ob)
-            else:
-                if np.linalg.norm(ob.hand_pos - self.handle) < self.near:
-                    self.grasp_command = 1.0
-                return self.action_towards(ob, self.handle, self.rot)
+        action = self.approach_and_grasp(ob, ob.handle_pos, ob.handle_axis, ob.grasp_rotation)
+        if action is not None:
+            return action
+        if self.phase == 2:  # just grasped
+            self.start = ob.hand_pos.copy()  # x_0: the hand at the grasp
+            self.axis = ob.pull_axis.copy()
+            self.phase = 3
+            self.begin_pull(ob)
         return self.pull(ob, info or {})
 
     def advance(self, ob: DrawerObservation) -> float:
