@@ -84,6 +84,37 @@ def test_stationary_goal_settles_where_the_arm_and_the_knob_springs_balance(stif
     assert info["joint_torque"][W2] == pytest.approx(stiffness * theta, rel=0.03)
 
 
+@pytest.mark.parametrize("stiffness, goal_angle", [(10.0, 1.2), (20.0, 0.6)])
+def test_knob_axis_moment_is_the_spring_torque_at_a_static_hold(stiffness, goal_angle):
+    """info["knob_axis_moment"] (the measured wrench's moment about the axis through the centre) = k theta."""
+    u, info, _ = settle_with_stationary_goal(stiffness, goal_angle)
+    theta = u.task.knob_angle
+    assert 0.3 < theta < u.task.max_angle  # a real load, off the end stop
+    assert info["knob_axis_moment"] == pytest.approx(stiffness * theta, rel=1e-4)  # measured: ~5e-9
+    # it is the moment about the centre, not about the tip: recomputed from the wrench and the geometry
+    f, m = info["ee_wrench"][:3], info["ee_wrench"][3:]
+    lever = info["ee_pose"][:3, 3] - info["knob_centre"]
+    assert info["knob_axis_moment"] == pytest.approx((m + np.cross(lever, f)) @ info["knob_axis"], abs=1e-12)
+
+
+def test_the_sweep_records_the_peak_knob_axis_moment():
+    from impedance_gym.evaluation.sweep.episode import _EpisodeMetrics
+
+    env = _EpisodeMetrics(make(knob_pos_range=(0, 0, 0)))
+    policy = make_policy("moving-goal", env)
+    obs, info = env.reset(seed=0)
+    peak = 0.0
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        peak = max(peak, abs(info["knob_axis_moment"]))
+        if terminated or truncated:
+            break
+    assert info["is_success"]
+    assert env.maxima["knob_axis_moment_max"] == peak
+    # turning 10 N m/rad to 95 % of 1.4 rad takes at least k * 1.33 rad = 13.3 N m, under w2's 15 N m
+    assert 10.0 * 0.95 * 1.4 * 0.95 < peak < TORQUE_LIMITS[W2]
+
+
 def test_thesis_trial_1_stationary_goal_stops_short_of_the_range():
     """x_d turned 1.2 rad against 10 N m/rad settles at 150 * 1.2 / 160 = 1.125 rad < 95 % of 1.4 rad."""
     u, info, _ = settle_with_stationary_goal(10.0, 1.2)

@@ -112,7 +112,9 @@ class KnobTurnTask(Task):
 
     ## Success (``info["is_success"]``)
     The knob angle is at least 95 % of its range while the knob is grasped, at the end of an env step.
-    The episode terminates on success.
+    The episode terminates on success. ``info`` also reports ``knob_angle`` and ``knob_max_angle`` (rad,
+    the latter over every physics step) and ``knob_axis_moment`` (N m): the measured wrench's moment about the
+    knob axis through the knob centre, positive in the turning sense (k theta when the knob is held still).
 
     ## Starting State
     Arm at a ready posture (hand 0.61 m in front of the mount, 0.87 m high, pointing down) plus
@@ -148,6 +150,7 @@ class KnobTurnTask(Task):
     tracked_joints = ("knob_hinge",)  # running max of the knob angle
     progress = ProgressMetric("knob_angle", "knob angle", "deg", math.degrees(1.0), angle=True)
     property_ranges = {"stiffness": (5.0, 15.0)}
+    track_abs_max = ("knob_axis_moment",)  # the sweep records the episode's peak moment about the knob axis
     video_camera = "knob_closeup"  # the knob and the gripper from the side: the overview shows the knob too small
 
     def __init__(
@@ -190,6 +193,18 @@ class KnobTurnTask(Task):
         """The largest knob angle seen at any physics step of the episode."""
         return self.tracked_max(0)
 
+    @property
+    def knob_axis_moment(self) -> float:
+        """The measured wrench's moment about the knob axis (the line through the knob centre), N m.
+
+        ``sim.measured_wrench`` is what the hand exerts on the knob (force, then moment about the probe tip,
+        world frame, noisy with ``ft_noise_std``); referred to the centre c it is ``m_tip + (tip - c) x f``,
+        and its component along the axis is what turns the knob: k theta when held still against the spring.
+        """
+        wrench = self.sim.measured_wrench
+        moment = wrench[3:] + np.cross(self.tip - self.knob_centre, wrench[:3])
+        return float(moment @ self.knob_axis)
+
     def grasping_rotation(self, ready_rotation: np.ndarray) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the knob axis."""
         return se3.aligned_rotation(ready_rotation, self.knob_axis)
@@ -231,6 +246,7 @@ class KnobTurnTask(Task):
             "env_stiffness": self.env_stiffness,
             "knob_angle": angle,
             "knob_max_angle": self.max_knob_angle,
+            "knob_axis_moment": self.knob_axis_moment,
             "knob_centre": self.knob_centre.copy(),
             "knob_axis": self.knob_axis.copy(),
         }
