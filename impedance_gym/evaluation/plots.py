@@ -2,14 +2,74 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 PHASE_COLOURS = {2: "tab:red", 3: "tab:blue"}
+# PNG text chunks: none. Matplotlib writes "Software: Matplotlib version X" by default, so a figure redrawn from
+# the same data by another matplotlib release would differ in bytes; without it the bytes depend on the drawing.
+PNG_METADATA: dict[str, str | None] = {"Software": None}
+FORCE_AXIS_FLOOR = 1.0  # N: force axes span at least 0..1 N, so that 1e-4 N differences do not look like trends
 DEFAULT_PHASE_LABELS = {2: "press starts", 3: "retract starts"}
 JOINT_NAMES = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
+
+
+MISSING = "\u2014"  # an em dash: no value
+
+
+def sig3(value) -> str:
+    """A number as the report shows it: 3 significant digits (positional from 1e-4 up to 1e5, else
+    scientific), ``—`` for a missing value (None or NaN); an infinite value is ``inf``/``-inf``."""
+    if value is None:
+        return MISSING
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if math.isnan(v):
+        return MISSING
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if v == 0.0:
+        return "0"
+    rounded = float(f"{v:.2e}")  # 3 significant digits; the exponent after rounding (9.996 -> 10.0)
+    exponent = math.floor(math.log10(abs(rounded)))
+    if -4 <= exponent < 5:
+        return f"{rounded:.{max(0, 2 - exponent)}f}"
+    return f"{rounded:.2e}"
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save ``fig`` as a PNG at ``path`` reproducibly: no metadata (:data:`PNG_METADATA`), and the file is only
+    (atomically) rewritten if its bytes change, so redrawing an unchanged figure leaves the file as it was."""
+    import io
+
+    from impedance_gym.evaluation.sweep.journal import write_if_changed
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, metadata=PNG_METADATA)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_if_changed(path, buffer.getvalue())
+    return path
+
+
+def unique_legend(ax, axes=None, extra=(), **kwargs):
+    """A legend on ``ax`` of every labelled artist drawn on ``axes`` (default: ``ax``), each label once, then
+    ``extra`` (handle, label) pairs; no legend if nothing is labelled. Only what is drawn is listed."""
+    seen: dict[str, object] = {}
+    for a in (axes if axes is not None else [ax]):
+        for handle, label in zip(*a.get_legend_handles_labels(), strict=True):
+            if label and not label.startswith("_"):
+                seen.setdefault(label, handle)
+    for handle, label in extra:
+        seen.setdefault(label, handle)
+    if seen:
+        return ax.legend(list(seen.values()), list(seen), **kwargs)
+    return None
 
 
 def _phase_starts(trace: Mapping[str, np.ndarray]) -> dict[int, float]:
@@ -54,8 +114,8 @@ def thesis_figure(
     fig, axes = plt.subplots(3, n, figsize=(3.4 * n + 2.6, 8.4), sharex="col", squeeze=False)
     cmap = plt.get_cmap("tab10")
     t_max = max(float(np.asarray(tr["time"])[-1]) for tr in traces.values())
-    force_max = max(max(float(np.linalg.norm(np.asarray(tr["ee_wrench"])[:, :3], axis=1).max()),
-                        float(np.max(tr.get("peak_force", 0.0)))) for tr in traces.values())  # fmt: skip
+    force_max = max(FORCE_AXIS_FLOOR, *(max(float(np.linalg.norm(np.asarray(tr["ee_wrench"])[:, :3], axis=1).max()),
+                                            float(np.max(tr.get("peak_force", 0.0)))) for tr in traces.values()))
     along_axis = all("axis_hand" in tr for tr in traces.values())
     angles = not along_axis and all("task_angle" in tr for tr in traces.values())
     if angles:  # one scale for every column
@@ -105,7 +165,7 @@ def thesis_figure(
         if "peak_force" in tr:
             peak = np.asarray(tr["peak_force"])
             ax_force.plot(t, peak, color="0.45", lw=0.9, ls=":", label="running peak (every physics step)")
-            ax_force.text(0.97, 0.93, f"peak {peak[-1]:.2f} N", transform=ax_force.transAxes, ha="right", va="top",
+            ax_force.text(0.97, 0.93, f"peak {sig3(peak[-1])} N", transform=ax_force.transAxes, ha="right", va="top",
                           fontsize=9, bbox={"facecolor": "white", "edgecolor": "0.8", "pad": 2})  # fmt: skip
         ax_force.set_ylim(-0.05 * force_max, 1.15 * force_max + 1e-9)
         if col == 0:
@@ -123,7 +183,7 @@ def thesis_figure(
         ax_tau.set_ylim(-1.15, 1.15)
         ax_tau.set_xlabel("time (s)")
         if col == 0:
-            ax_tau.set_ylabel(r"joint torque / limit $\tau_i / \tau_{i,\max}$")
+            ax_tau.set_ylabel("joint torque / its limit\n" r"$\tau_i / \tau_{i,\max}$ (1 = limit)")
 
         for ax in (ax_pos, ax_force, ax_tau):
             for p, t_start in starts.items():
@@ -135,19 +195,16 @@ def thesis_figure(
                 ax.tick_params(labelleft=False)
         ax_pos.set_title(label, fontsize=11)
 
-    # one legend per row, right of the last column; the phase markers go with the position row
-    handles, labels = axes[0, -1].get_legend_handles_labels()
-    for phase, colour in PHASE_COLOURS.items():
-        handles.append(Line2D([], [], color=colour, ls="--", lw=1.0))
-        labels.append(f"{phase_labels.get(phase, 'phase')} (phase {phase})")
+    # one legend per row, right of the last column, listing what any column of the row draws; the phase
+    # markers (only the phases some run reached) go with the position row
+    reached = sorted({p for tr in traces.values() for p in _phase_starts(tr)})
+    phases = [(Line2D([], [], color=PHASE_COLOURS[p], ls="--", lw=1.0),
+               f"{phase_labels.get(p, 'phase')} (phase {p})") for p in reached]  # fmt: skip
     legend_kw = {"loc": "upper left", "bbox_to_anchor": (1.03, 1.0), "fontsize": 8, "frameon": False}
-    axes[0, -1].legend(handles, labels, **legend_kw)
-    axes[1, -1].legend(**legend_kw)
-    axes[2, -1].legend(**legend_kw)
+    for row in range(3):
+        unique_legend(axes[row, -1], axes[row, :], extra=phases if row == 0 else (), **legend_kw)
     fig.suptitle(title, fontsize=13)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    path = save_figure(fig, path, dpi=dpi)
     plt.close(fig)
     return path

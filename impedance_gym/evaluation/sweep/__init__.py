@@ -123,7 +123,14 @@ from impedance_gym.evaluation.sweep.grid import (
     validate_sweep,
     value_range,
 )
-from impedance_gym.evaluation.sweep.journal import JOURNAL, Journal, _lock_dir, atomic_write, check_row
+from impedance_gym.evaluation.sweep.journal import (
+    JOURNAL,
+    Journal,
+    _lock_dir,
+    atomic_write,
+    check_row,
+    write_if_changed,
+)
 from impedance_gym.evaluation.sweep.tables import (
     RESULTS,
     SUMMARY,
@@ -140,6 +147,7 @@ __all__ = [
     "BACKENDS", "DEFAULT_POLICIES", "JOURNAL", "LEADING_COLUMNS", "METRIC_COLUMNS", "RESERVED", "RESULTS",
     "SUMMARY", "Z_95", "Journal", "ParamSpec", "SweepResult", "SweepTask", "atomic_write",
     "build_results", "check_outputs", "check_row", "check_table", "code_identity", "episode_seed", "expand_grid",
+    "write_if_changed",
     "format_summary", "parse_values", "plan_sweep", "run_sweep", "run_sweep_episode", "specs_from_tokens",
     "summarize_sweep", "validate_sweep", "value_range", "wilson_interval", "write_outputs", "_column_value",
     "_lock_dir",

@@ -1,4 +1,5 @@
-"""The sweep's journal (append-only JSON lines, fsynced), its row checks, atomic file writes and the folder lock.
+"""The sweep's journal (append-only JSON lines, fsynced), its row checks, atomic (and write-if-changed) file
+writes and the folder lock.
 
 A journal row is trusted for a resume only if :func:`check_row` finds nothing wrong with it: its key is the
 planned episode's (which covers the package version and controller backend), its env, policy, parameters,
@@ -139,6 +140,19 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def write_if_changed(path: Path, data: bytes | str) -> bool:
+    """Write ``data`` to ``path`` (atomically) unless the file already holds exactly these bytes.
+
+    Returns whether it wrote. A rerun that computes the same output leaves the file untouched (bytes and
+    modification time), so regenerated results that did not change do not show up in ``git status``."""
+    path = Path(path)
+    data = data.encode() if isinstance(data, str) else bytes(data)
+    if path.is_file() and not path.is_symlink() and path.stat().st_size == len(data) and path.read_bytes() == data:
+        return False
+    atomic_write(path, lambda p: p.write_bytes(data))
+    return True
 
 
 def _lock_dir(out: Path):

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from impedance_gym.evaluation.sweep.grid import LEADING_COLUMNS, METRIC_COLUMNS, ParamSpec, _is_number
-from impedance_gym.evaluation.sweep.journal import atomic_write
+from impedance_gym.evaluation.sweep.journal import write_if_changed
 
 RESULTS = "results.parquet"
 SUMMARY = "summary.csv"
@@ -128,21 +128,47 @@ def check_table(rows: Iterable[dict[str, Any]], param_names: Sequence[str]) -> N
                                  ) from None  # fmt: skip
 
 
+def _same_table(path: Path, table) -> bool:
+    """Does the parquet file at ``path`` hold ``table`` (same columns, dtypes and values)? False if unreadable."""
+    import pandas as pd
+
+    try:
+        old = pd.read_parquet(path)
+    except Exception:  # noqa: BLE001 -- missing, torn or foreign file: write it
+        return False
+    return list(old.columns) == list(table.columns) and old.dtypes.equals(table.dtypes) and old.equals(table)
+
+
+def write_results_table(path: Path, results) -> bool:
+    """``results`` as parquet at ``path``, written only if the bytes differ and the file does not already hold
+    the same table (a pyarrow or pandas upgrade changes the file's metadata, not its results); returns whether
+    it wrote."""
+    import io
+
+    buffer = io.BytesIO()
+    results.to_parquet(buffer, index=False)
+    data = buffer.getvalue()
+    path = Path(path)
+    if path.is_file() and (path.read_bytes() == data or _same_table(path, results)):
+        return False
+    return write_if_changed(path, data)
+
+
 def write_outputs(out: Path, results, summary, params: Sequence[ParamSpec], plot: bool = True) -> dict[str, Path]:
-    """results.parquet, summary.csv and (``plot``) success_vs_<param>.png, each written atomically.
+    """results.parquet, summary.csv and (``plot``) success_vs_<param>.png, each written atomically and only
+    if its content changed (a rerun with the same results leaves the files, and a git tree holding them, as
+    they were; the figures carry no version or date metadata).
 
     A ``success_vs_*.png`` left in ``out`` by an earlier sweep over other parameters (or by this one, run
     again with ``plot=False``) is removed: every figure in the folder shows the tables beside it."""
-    files = {
-        "results": atomic_write(out / RESULTS, lambda p: results.to_parquet(p, index=False)),
-        "summary": atomic_write(out / SUMMARY, lambda p: summary.to_csv(p, index=False)),
-    }
+    write_results_table(out / RESULTS, results)
+    write_if_changed(out / SUMMARY, summary.to_csv(index=False, lineterminator="\n"))
+    files = {"results": out / RESULTS, "summary": out / SUMMARY}
     if plot:
         from impedance_gym.evaluation.sweep_plots import success_plot
 
         for spec in params:
-            path = out / f"success_vs_{spec.name}.png"
-            files[f"plot_{spec.name}"] = atomic_write(path, lambda p, s=spec: success_plot(summary, params, s, p))
+            files[f"plot_{spec.name}"] = success_plot(summary, params, spec, out / f"success_vs_{spec.name}.png")
     written = {path.name for path in files.values()}
     for stale in sorted(out.glob("success_vs_*.png")):
         if stale.name not in written:
