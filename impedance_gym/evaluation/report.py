@@ -14,12 +14,22 @@ and figures next to it:
 * Time-series figures like the thesis's for each task (the ``demo`` figures).
 
 Every number in the text is computed from the runs; where the simulation disagrees with the thesis the
-report says so.
+report says so. One force-limit setting holds throughout (:data:`REPORT_ENV_KWARGS`: no contact force limit,
+as the thesis's experiments had none): the tables, the figures and the time series of an experiment all run
+with it, and each section states it. Measured numbers are shown to 3 significant digits, ``—`` where there is
+none (:func:`impedance_gym.evaluation.plots.sig3`).
+
+``build_report`` prints a line per section to stderr as it goes (``progress``), and writes each output only
+if its content changed (figures carry no version metadata): rerunning it on unchanged code and results
+leaves the files, and a git tree holding them, as they were.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,14 +40,36 @@ KP = 150.0  # N/m, the fixed translational stiffness (impedance_gym.controller.I
 BUTTON_GOAL_DEPTH = 0.005  # m past the cap top: the stationary goal at the nominal end of travel
 FT_NOISE_VALUES = (0.0, 0.01, 0.02, 0.05, 0.09, 0.2, 0.5, 1.0, 2.0)  # N
 JOINT_NOISE_VALUES = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2)  # rad, rad/s
+# The report's one force-limit setting, for every table, figure and time series: the thesis's experiments have
+# no contact force limit, and the report measures how far each strategy gets (the envs' default is 50 N).
+REPORT_ENV_KWARGS: dict[str, Any] = {"max_force": None}
+KNOB_MOMENT = "knob_axis_moment_max"  # KnobTurn-v0's episode peak |moment about the knob axis| (N m), per row
+
+
+def _num(value) -> str:
+    from impedance_gym.evaluation.plots import sig3
+
+    return sig3(value)
+
+
+def setting_text() -> str:
+    """The report's force-limit setting in words (from :data:`REPORT_ENV_KWARGS`)."""
+    from impedance_gym.evaluation.demo import force_limit_text
+
+    limit = REPORT_ENV_KWARGS.get("max_force", 50.0)
+    return f"{force_limit_text(math.inf if limit is None else float(limit))} (`max_force={limit}`)"
+
+
+def _setting(where: str) -> str:
+    """The line that states an experiment's setting, once, under its heading."""
+    return f"*Setting: {setting_text()} in every table and figure of this section; {where}.*\n"
 
 
 def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, progress: bool, *,
            policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False):
     from impedance_gym.evaluation.sweep import ParamSpec, run_sweep
 
-    # the thesis's experiments have no contact force limit: the report measures how far each strategy gets
-    kwargs = {"max_force": None, **(env_kwargs or {})}
+    kwargs = {**REPORT_ENV_KWARGS, **(env_kwargs or {})}
     result = run_sweep(env_id, [ParamSpec(name, list(values), log)], out, policies=policies, episodes=episodes,
                        seed=0, workers=workers, env_kwargs=kwargs, progress=progress)
     return result.results, result.summary
@@ -46,7 +78,11 @@ def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, pr
 @dataclass(frozen=True)
 class ReportContext:
     """What a task's report section (``Experiment.report``) gets: where to write, how many episodes, and
-    the report's sweep runner and table writer (resumable sweeps under ``runs/<name>``)."""
+    the report's sweep runner, table writer and number format (resumable sweeps under ``runs/<name>``).
+
+    Sweeps run with the report's force-limit setting (:data:`REPORT_ENV_KWARGS`, stated by
+    :meth:`setting`); a section that draws its own figures should pass ``env_kwargs`` = ``REPORT_ENV_KWARGS``
+    too, so that its tables and figures agree."""
 
     out: Path
     runs: Path
@@ -58,30 +94,62 @@ class ReportContext:
         """``(results, summary)`` of a sweep of ``param`` over ``values`` (see :func:`_sweep` for kwargs)."""
         return _sweep(env_id, param, values, self.runs / name, self.episodes, self.workers, self.progress, **kwargs)
 
-    def table(self, summary, param: str, unit: str, extra: dict[str, tuple[str, str]] | None = None) -> str:
-        return _md_table(summary, param, unit, extra)
+    def table(self, summary, param: str, unit: str, extra: dict[str, str] | None = None, **kwargs) -> str:
+        return _md_table(summary, param, unit, extra, **kwargs)
+
+    @staticmethod
+    def number(value) -> str:
+        """A measured number as the report shows it: 3 significant digits, ``—`` if missing."""
+        return _num(value)
+
+    @staticmethod
+    def setting(where: str) -> str:
+        return _setting(where)
 
 
-def _md_table(summary, param: str, unit: str, extra: dict[str, tuple[str, str]] | None = None) -> str:
-    """Markdown table of a sweep summary (one row per parameter value and policy)."""
+def _md_table(summary, param: str, unit: str, extra: dict[str, str] | None = None, *,
+              force: tuple[str, str] = ("mean_peak_force", "mean peak force (N)")) -> str:
+    """Markdown table of a sweep summary (one row per parameter value and policy).
+
+    Parameter values as set; every measured number to 3 significant digits, ``—`` where missing (a column
+    the summary lacks, NaN). ``force`` is the (column, header) of the force-like metric (the knob's is its
+    peak moment about the axis, not the grasp's contact force); ``extra`` adds columns (column -> header)."""
     cols = [(param, f"{param} ({unit})"), ("policy", "policy"), ("success_rate", "success"),
-            ("ci", "95 % CI"), ("mean_peak_force", "mean peak force (N)"), ("max_torque_ratio", "max torque ratio")]
+            ("ci", "95 % CI"), force, ("max_torque_ratio", "max torque ratio")]
     cols += list((extra or {}).items())
     lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
     for _, row in summary.iterrows():
         cells = []
         for key, _ in cols:
             if key == "ci":
-                cells.append(f"{row['ci_low']:.2f}-{row['ci_high']:.2f}")
+                cells.append(f"{_num(row.get('ci_low'))}–{_num(row.get('ci_high'))}")
             elif key == "success_rate":
-                cells.append(f"{row['success_rate']:.2f} ({int(row['successes'])}/{int(row['episodes'])})")
+                cells.append(f"{_num(row['success_rate'])} ({int(row['successes'])}/{int(row['episodes'])})")
             elif key == "policy":
                 cells.append(str(row["policy"]))
+            elif key == param:
+                cells.append(f"{row[key]:g}")
             else:
-                value = row[key]
-                cells.append(f"{value:g}" if key == param else f"{value:.3g}")
+                cells.append(_num(row.get(key)))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _with_mean(summary, results, param: str, key: str, column: str):
+    """``summary`` with ``column`` = the mean of the results' ``key`` per parameter value and policy (NaN where
+    the results lack it, e.g. rows journaled before the metric existed)."""
+    summary = summary.copy()
+    if key not in results.columns:
+        summary[column] = math.nan
+        return summary
+    means = results.groupby([param, "policy"], sort=False)[key].mean().rename(column).reset_index()
+    return summary.merge(means, on=[param, "policy"], how="left")
+
+
+def _save(fig, path: Path, dpi: int = 110) -> None:
+    from impedance_gym.evaluation.plots import save_figure
+
+    save_figure(fig, path, dpi=dpi)
 
 
 def _button_figure(results, path: Path) -> dict[str, Any]:
@@ -104,19 +172,21 @@ def _button_figure(results, path: Path) -> dict[str, Any]:
     ax1.set_ylabel("button travel (mm)")
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
-    for policy, colour in (("moving-goal", "tab:blue"), ("stationary-goal", "tab:orange")):
+    policies = (("moving-goal", "tab:blue", "o-", 0.97), ("stationary-goal", "tab:orange", "s--", 1.03))
+    for policy, colour, style, shift in policies:
         sel = results[results["policy"] == policy]
         rate = [sel[sel["stiffness"] == k]["is_success"].mean() for k in ks]
-        ax2.plot(ks, rate, "o-", color=colour, label=policy)
+        ax2.plot(ks * shift, rate, style, color=colour, label=policy)  # side by side: overlaps stay visible
     ax2.set_xscale("log")
     ax2.set_ylim(-0.05, 1.05)
     ax2.set_xlabel("button stiffness k (N/m)")
-    ax2.set_ylabel("success rate")
+    ax2.set_ylabel("success rate (fraction of episodes)")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
-    fig.suptitle("ButtonPress-v0: where the stationary goal stops, and success vs stiffness")
+    fig.suptitle(f"ButtonPress-v0: where the stationary goal stops, and success vs stiffness ({setting_text()})",
+                 fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     predicted_at = KP * BUTTON_GOAL_DEPTH / (KP + ks)
     error = np.abs(measured / 1e3 - predicted_at) / predicted_at
@@ -124,19 +194,24 @@ def _button_figure(results, path: Path) -> dict[str, Any]:
             "predicted_mm": 1e3 * predicted_at}
 
 
-def _door_arc_figure(path: Path, seed: int = 0) -> dict[str, float]:
-    """Achieved vs ideal knob arc (xy view), stationary and moving goal (thesis figures 5.27 / 5.30)."""
+def _door_arc_figure(path: Path, seed: int = 0, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Achieved vs ideal knob arc (xy view), stationary and moving goal (thesis figures 5.27 / 5.30).
+
+    ``env_kwargs`` (default :data:`REPORT_ENV_KWARGS`) are the experiment's setting, the tables' own. Returns
+    the maximum arc deviation (m) and what ended the run, per policy."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from impedance_gym.evaluation.demo import ended_by_of
     from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
 
+    kwargs = {"door_pos_range": (0.0, 0.0, 0.0), **(REPORT_ENV_KWARGS if env_kwargs is None else env_kwargs)}
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharex=True, sharey=True)
-    deviations = {}
+    deviations, ended = {}, {}
     for ax, policy in zip(axes, ("stationary-goal", "moving-goal"), strict=True):
-        env, pol = make_env_and_policy("DoorOpen-v0", policy, {"door_pos_range": (0.0, 0.0, 0.0)})
+        env, pol = make_env_and_policy("DoorOpen-v0", policy, kwargs)
         try:
             result = run_episode(env, pol, seed, record=True)
             door = env.unwrapped.task
@@ -145,23 +220,25 @@ def _door_arc_figure(path: Path, seed: int = 0) -> dict[str, float]:
             hand = np.asarray(result.trace["hand_pos"])
             goal = np.asarray(result.trace["goal_pos"])
             deviations[policy] = float(np.max(result.trace.get("arc_deviation_max", [np.nan])))
+            ended[policy] = ended_by_of(result, result.trace, env)
         finally:
             env.close()
         ax.plot(arc[:, 0], arc[:, 1], color="c", lw=3, alpha=0.6, label="ideal knob arc (to the target)")
         ax.plot(hand[:, 0], hand[:, 1], color="k", lw=1.2, label="hand (probe tip)")
         ax.plot(goal[:, 0], goal[:, 1], color="tab:orange", lw=1.0, ls="--", label="goal x_d")
-        ax.set_title(f"{policy}: {'success' if result.is_success else 'fails'}, max torque ratio "
-                     f"{result.max_torque_ratio:.2f}")
-        ax.set_xlabel("x (m)")
+        ax.set_title(f"{policy}: ended by {ended[policy]}, max torque ratio {_num(result.max_torque_ratio)}",
+                     fontsize=10)
+        ax.set_xlabel("x (m, world)")
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("y (m)")
+    axes[0].set_ylabel("y (m, world)")
     axes[1].legend(fontsize=8, loc="best")
-    fig.suptitle("DoorOpen-v0: achieved vs desired trajectory, xy view (cf. thesis figures 5.27, 5.30)")
+    fig.suptitle(f"DoorOpen-v0: achieved vs desired trajectory, xy view ({setting_text()}; cf. thesis figures "
+                 "5.27, 5.30)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
-    return deviations
+    return {"deviation": deviations, "ended_by": ended}
 
 
 def _noise_figure(results, param: str, path: Path, xlabel: str) -> None:
@@ -188,11 +265,12 @@ def _noise_figure(results, param: str, path: Path, xlabel: str) -> None:
     ax.set_xscale("log")
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel(xlabel + " (0 drawn at the left edge)")
-    ax.set_ylabel("success rate")
+    ax.set_ylabel("success rate (fraction of episodes)")
+    ax.set_title(f"DoorOpen-v0, {setting_text()}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -203,92 +281,108 @@ def _row(summary, policy: str, **where) -> dict[str, Any]:
     return sel.iloc[0].to_dict()
 
 
-def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = None, progress: bool = True) -> Path:
-    """Run every experiment (resumable) and write ``out_dir/report.md``; returns its path."""
-    from impedance_gym.evaluation.demo import demo_experiments, run_demo
+# -- the sections ---------------------------------------------------------------------------------------
+BUTTON_NOMINAL = {"button_pos_range": (0.0, 0.0, 0.0)}
+KNOB_NOMINAL = {"knob_pos_range": (0.0, 0.0, 0.0)}
+DOOR_NOMINAL = {"door_pos_range": (0.0, 0.0, 0.0)}
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    runs = out / "runs"
+
+def _button_section(ctx: ReportContext) -> str:
     text: list[str] = []
     add = text.append
-
-    add("# Thesis reproduction report\n")
-    add("Generated by `impedance-gym report` (`impedance_gym/evaluation/report.py`). Every table row is "
-        f"{episodes} seeded episodes of a scripted policy (seeds derived from the parameters, "
-        "`impedance-gym sweep` semantics); raw rows are in `runs/*/results.parquet`. Fixed impedance "
-        "K_P = 150, K_D = 22.5, M_d = 1 on every axis throughout.\n")
-
-    # -- button ---------------------------------------------------------------------------------------
-    nominal = {"button_pos_range": (0.0, 0.0, 0.0)}
-    res_b, sum_b = _sweep("ButtonPress-v0", "stiffness", (200.0, 400.0), runs / "button_thesis", episodes, workers,
-                          progress, env_kwargs=nominal)
+    _, sum_b = ctx.sweep("ButtonPress-v0", "stiffness", (200.0, 400.0), "button_thesis", env_kwargs=BUTTON_NOMINAL)
     add("## Button (thesis §5.2.1)\n")
+    add(_setting("button at its nominal pose"))
     add(_md_table(sum_b, "stiffness", "N/m"))
     st200, mv200 = _row(sum_b, "stationary-goal", stiffness=200.0), _row(sum_b, "moving-goal", stiffness=200.0)
-    add(f"\nAs in the thesis, the stationary goal at the end of the button fails (success {st200['success_rate']:.2f} "
-        f"at 200 N/m) and the moving goal succeeds ({mv200['success_rate']:.2f}).\n")
-    res_bs, sum_bs = _sweep("ButtonPress-v0", "stiffness", (50, 100, 200, 400, 800, 1600), runs / "button_sweep",
-                            episodes, workers, progress, env_kwargs=nominal, log=True)
-    fit = _button_figure(res_bs, out / "button_stationary_vs_model.png")
+    add(f"\nAs in the thesis, the stationary goal at the end of the button fails (success "
+        f"{_num(st200['success_rate'])} at 200 N/m) and the moving goal succeeds ({_num(mv200['success_rate'])}).\n")
+    res_bs, sum_bs = ctx.sweep("ButtonPress-v0", "stiffness", (50, 100, 200, 400, 800, 1600), "button_sweep",
+                               env_kwargs=BUTTON_NOMINAL, log=True)
+    fit = _button_figure(res_bs, ctx.out / "button_stationary_vs_model.png")
     add("### Stiffness sweep 50-1600 N/m\n")
     add("![button](button_stationary_vs_model.png)\n")
     add(_md_table(sum_bs, "stiffness", "N/m"))
     add(f"\nThe stationary goal's final travel follows the static model x = K_P d/(K_P + k) (d = 5 mm) to within "
-        f"{100 * fit['max_rel_error']:.1f} % over 50-1600 N/m (the residual is the probe-cap contact's "
+        f"{_num(100 * fit['max_rel_error'])} % over 50-1600 N/m (the residual is the probe-cap contact's "
         "penetration); it never reaches 95 % of the travel, since that would need k < 8 N/m. The moving goal "
         "presses at every stiffness.\n")
+    return "\n".join(text)
 
-    # -- knob -----------------------------------------------------------------------------------------
-    knob_nominal = {"knob_pos_range": (0.0, 0.0, 0.0)}
-    res_k, sum_k = _sweep("KnobTurn-v0", "stiffness", (10.0,), runs / "knob_thesis", episodes, workers, progress,
-                          env_kwargs=knob_nominal)
+
+def _knob_section(ctx: ReportContext) -> str:
+    text: list[str] = []
+    add = text.append
+    moment = (KNOB_MOMENT, "mean peak moment about the knob axis (N m)")
+    res_k, sum_k = ctx.sweep("KnobTurn-v0", "stiffness", (10.0,), "knob_thesis", env_kwargs=KNOB_NOMINAL)
+    sum_k = _with_mean(sum_k, res_k, "stiffness", KNOB_MOMENT, KNOB_MOMENT)
     add("## Knob (thesis §5.2.2)\n")
-    add(_md_table(sum_k, "stiffness", "N m/rad", {"mean_time_to_success": "mean time to success (s)"}))
+    add(_setting("knob at its nominal pose"))
+    add(_md_table(sum_k, "stiffness", "N m/rad", {"mean_time_to_success": "mean time to success (s)"},
+                  force=moment))
     st_angle = float(res_k[res_k["policy"] == "stationary-goal"]["knob_max_angle"].mean())
-    add(f"\nThe stationary goal (x_d turned 1.2 rad) stops at {st_angle:.3f} rad, where "
-        f"K_P,rot (1.2 - theta) = k theta predicts {KP * 1.2 / (KP + 10):.3f} rad, short of 95 % of 1.4 rad "
+    mv_moment = _row(sum_k, "moving-goal", stiffness=10.0)[KNOB_MOMENT]
+    add(f"\nThe stationary goal (x_d turned 1.2 rad) stops at {_num(st_angle)} rad, where "
+        f"K_P,rot (1.2 - theta) = k theta predicts {_num(KP * 1.2 / (KP + 10))} rad, short of 95 % of 1.4 rad "
         "(1.33 rad): it fails, as in the thesis. The moving goal (ScLERP guiding poses about the knob axis) "
-        "succeeds.\n")
-    res_ks, sum_ks = _sweep("KnobTurn-v0", "stiffness", (2.0, 5.0, 8.0, 10.0, 12.0, 15.0), runs / "knob_sweep",
-                            episodes, workers, progress, env_kwargs=knob_nominal)
+        f"succeeds; its peak moment about the knob axis, {_num(mv_moment)} N m, is the spring's k theta at the "
+        f"success angle, 10 N m/rad x 1.33 rad = {_num(10 * 0.95 * 1.4)} N m. "
+        "The table shows this moment (the measured wrench's moment about the axis through the knob centre, "
+        "`info['knob_axis_moment']`) in place of the peak contact force, which for the knob is the grasp's and "
+        "says nothing about the turn.\n")
+    res_ks, sum_ks = ctx.sweep("KnobTurn-v0", "stiffness", (2.0, 5.0, 8.0, 10.0, 12.0, 15.0), "knob_sweep",
+                               env_kwargs=KNOB_NOMINAL)
+    sum_ks = _with_mean(sum_ks, res_ks, "stiffness", KNOB_MOMENT, KNOB_MOMENT)
     add("### Stiffness sweep\n")
-    add(_md_table(sum_ks, "stiffness", "N m/rad"))
+    add(_md_table(sum_ks, "stiffness", "N m/rad", force=moment))
     moving = sum_ks[sum_ks["policy"] == "moving-goal"]
     ok = moving[moving["success_rate"] >= 0.9]["stiffness"]
     failed = moving[moving["success_rate"] < 0.9]["stiffness"]
-    add(f"\nThe moving goal succeeds up to {ok.max():g} N m/rad" + (f" and fails from {failed.min():g} N m/rad"
-        if len(failed) else "") + ". Where it fails this disagrees with the thesis's claim that the method works "
-        "whatever the stiffness, for a physical reason: the knob's spring torque lands on the wrist roll joint w2 "
-        "(15 N m peak), and 95 % of 1.4 rad needs k * 1.33 rad <= 15 N m, i.e. k <= 11.3 N m/rad for any policy. "
-        "The moving goal senses the torque limit and holds.\n")
+    fail_moment = moving[moving["success_rate"] < 0.9][KNOB_MOMENT].max()
+    add((f"\nThe moving goal succeeds up to {ok.max():g} N m/rad" if len(ok) else "\nThe moving goal never succeeds")
+        + (f" and fails from {failed.min():g} N m/rad" if len(failed) else "") + ". Where it fails this disagrees "
+        "with the thesis's claim that the method works whatever the stiffness, for a physical reason: the knob's "
+        "spring torque lands on the wrist roll joint w2 (15 N m peak), and 95 % of 1.4 rad needs "
+        "k * 1.33 rad <= 15 N m, i.e. k <= 11.3 N m/rad for any policy. The moving goal senses the torque limit "
+        "and holds" + (f" (its peak moment about the axis: at most {_num(fail_moment)} N m where it fails)"
+                       if len(failed) else "") + ".\n")
+    return "\n".join(text)
 
-    # -- door -----------------------------------------------------------------------------------------
-    door_nominal = {"door_pos_range": (0.0, 0.0, 0.0)}
-    res_d, sum_d = _sweep("DoorOpen-v0", "stiffness", (10.0,), runs / "door_thesis", episodes, workers, progress,
-                          env_kwargs=door_nominal)
+
+def _door_section(ctx: ReportContext) -> str:
+    text: list[str] = []
+    add = text.append
+    _, sum_d = ctx.sweep("DoorOpen-v0", "stiffness", (10.0,), "door_thesis", env_kwargs=DOOR_NOMINAL)
     add("## Door (thesis §5.2.3)\n")
+    add(_setting("door at its nominal pose"))
     add(_md_table(sum_d, "stiffness", "N m/rad", {"mean_time_to_success": "mean time to success (s)"}))
-    deviations = _door_arc_figure(out / "door_arc.png")
+    arc = _door_arc_figure(ctx.out / "door_arc.png")
+    deviations, ended = arc["deviation"], arc["ended_by"]
     st_ratio = _row(sum_d, "stationary-goal", stiffness=10.0)["max_torque_ratio"]
     mv_ratio = _row(sum_d, "moving-goal", stiffness=10.0)["max_torque_ratio"]
     add("\n![door arc](door_arc.png)\n")
-    add(f"The stationary goal at the final knob pose drives the joints to {st_ratio:.2f} x their torque limits "
-        f"(thesis figure 5.28: beyond the limits) and fails; the moving goal stays within them "
-        f"(max ratio {mv_ratio:.2f}) and opens the door. The hand leaves the ideal arc by at most "
-        f"{1e3 * deviations.get('stationary-goal', math.nan):.1f} mm (stationary) vs "
-        f"{1e3 * deviations.get('moving-goal', math.nan):.1f} mm (moving): much less than in the thesis's "
+    add(f"The stationary goal at the final knob pose drives the joints to {_num(st_ratio)} x their torque limits "
+        f"(thesis figure 5.28: beyond the limits) and fails (the figure's run ended by "
+        f"{ended.get('stationary-goal', '—')}); the moving goal stays within them (max ratio {_num(mv_ratio)}) and "
+        f"opens the door (ended by {ended.get('moving-goal', '—')}). The hand leaves the ideal arc by at most "
+        f"{_num(1e3 * deviations.get('stationary-goal', math.nan))} mm (stationary) vs "
+        f"{_num(1e3 * deviations.get('moving-goal', math.nan))} mm (moving): much less than in the thesis's "
         "figure 5.27, because the grasp here is a weld that keeps the hand on the door.\n")
-    res_ds, sum_ds = _sweep("DoorOpen-v0", "stiffness", (5.0, 10.0, 20.0, 40.0), runs / "door_sweep", episodes,
-                            workers, progress, env_kwargs=door_nominal)
+    _, sum_ds = ctx.sweep("DoorOpen-v0", "stiffness", (5.0, 10.0, 20.0, 40.0), "door_sweep", env_kwargs=DOOR_NOMINAL)
     add("### Stiffness sweep\n")
     add(_md_table(sum_ds, "stiffness", "N m/rad") + "\n")
+    return "\n".join(text)
 
-    # -- noise ----------------------------------------------------------------------------------------
-    res_n, sum_n = _sweep("DoorOpen-v0", "ft_noise_std", FT_NOISE_VALUES, runs / "door_ft_noise", 2 * episodes,
-                          workers, progress, policies=("moving-goal",), env_kwargs=door_nominal)
-    _noise_figure(res_n, "ft_noise_std", out / "door_ft_noise.png", "F/T noise std (N, N m)")
+
+def _ft_noise_section(ctx: ReportContext) -> str:
+    text: list[str] = []
+    add = text.append
+    res_n, sum_n = _sweep("DoorOpen-v0", "ft_noise_std", FT_NOISE_VALUES, ctx.runs / "door_ft_noise",
+                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
+                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
+    _noise_figure(res_n, "ft_noise_std", ctx.out / "door_ft_noise.png", "F/T noise std (N, N m)")
     add("## F/T noise on the door (thesis table 5.5)\n")
+    add(_setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"))
     add("![ft noise](door_ft_noise.png)\n")
     add(_md_table(sum_n, "ft_noise_std", "N"))
     passing = [float(v) for v in sum_n[sum_n["success_rate"] >= 0.9]["ft_noise_std"]]
@@ -297,25 +391,93 @@ def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = N
         "from about 0.5 N): the simulation does not reproduce the 0.09 N failure. The noise enters the law through "
         "the force feedback (-M_d^-1 h and J^T h, fresh Gaussian noise every 1 ms step); the thesis gives neither its "
         "M_d, its sensor rate nor any filtering, so the cause of the difference cannot be pinned down here.\n")
-    res_j, sum_j = _sweep("DoorOpen-v0", "joint_noise_std", JOINT_NOISE_VALUES, runs / "door_joint_noise",
-                          2 * episodes, workers, progress, policies=("moving-goal",), env_kwargs=door_nominal)
-    _noise_figure(res_j, "joint_noise_std", out / "door_joint_noise.png", "joint noise std (rad, rad/s)")
-    add("## Joint-state noise on the door\n")
-    add("![joint noise](door_joint_noise.png)\n")
-    add(_md_table(sum_j, "joint_noise_std", "rad"))
+    return "\n".join(text)
 
-    # -- the other tasks' experiments (each task module contributes its own section) -------------------
-    ctx = ReportContext(out, runs, episodes, workers, progress)
+
+def _joint_noise_section(ctx: ReportContext) -> str:
+    res_j, sum_j = _sweep("DoorOpen-v0", "joint_noise_std", JOINT_NOISE_VALUES, ctx.runs / "door_joint_noise",
+                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
+                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
+    _noise_figure(res_j, "joint_noise_std", ctx.out / "door_joint_noise.png", "joint noise std (rad, rad/s)")
+    return "\n".join(["## Joint-state noise on the door\n",
+                      _setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"),
+                      "![joint noise](door_joint_noise.png)\n", _md_table(sum_j, "joint_noise_std", "rad")])
+
+
+THESIS_TASKS = ("button", "knob", "door")  # the thesis's three (chapter 5): their own sections and time series
+
+
+def _time_series_section(ctx: ReportContext) -> str:
+    from impedance_gym.evaluation.demo import demo_experiments, run_demo, verdict
+
+    text = ["\n## Time series (as the thesis's chapter 5 figures)\n",
+            _setting("one episode per policy and stiffness, seed 0, task at its nominal pose (the `demo` "
+                     "experiments; `impedance-gym demo` itself runs with the envs' default 50 N limit)")]
+    experiments = demo_experiments()
+    for task in THESIS_TASKS:
+        spec = experiments[task]
+        rows, _, png = run_demo(ctx.out, 0, task, env_kwargs=REPORT_ENV_KWARGS)
+        text.append(f"### {spec.env_id}\n\n![{task}]({png.name})\n\n{verdict(rows, spec.section, spec.param)}\n")
+    return "\n".join(text)
+
+
+def report_sections() -> dict[str, tuple[str, Callable[[ReportContext], str]]]:
+    """The report's sections in order: name -> (what it shows, the function writing its Markdown).
+
+    The thesis's experiments, then every other registered experiment with a ``report`` (its task's own
+    section), then the time series."""
+    from impedance_gym.evaluation.demo import demo_experiments
+
+    sections: dict[str, tuple[str, Callable[[ReportContext], str]]] = {
+        "button": ("ButtonPress-v0, thesis §5.2.1", _button_section),
+        "knob": ("KnobTurn-v0, thesis §5.2.2", _knob_section),
+        "door": ("DoorOpen-v0, thesis §5.2.3", _door_section),
+        "ft_noise": ("DoorOpen-v0 with F/T noise, thesis table 5.5", _ft_noise_section),
+        "joint_noise": ("DoorOpen-v0 with joint-state noise", _joint_noise_section),
+    }
     for name, exp in demo_experiments().items():
-        if exp.report is not None and name not in ("button", "knob", "door"):
-            add(exp.report(ctx))
+        if exp.report is not None and name not in THESIS_TASKS and name not in sections:
+            sections[name] = (f"{exp.env_id}, the task's own section", exp.report)
+    sections["time_series"] = ("demo time series of the thesis's three tasks", _time_series_section)
+    return sections
 
-    # -- time series ----------------------------------------------------------------------------------
-    add("\n## Time series (as the thesis's chapter 5 figures)\n")
-    thesis_experiments = demo_experiments()
-    for task in ("button", "knob", "door"):  # the thesis's three (chapter 5)
-        _, _, png = run_demo(out, 0, task)
-        add(f"### {thesis_experiments[task].env_id}\n\n![{task}]({png.name})\n")
+
+def build_report(out_dir: str | Path, episodes: int = 5, workers: int | None = None, progress: bool = True,
+                 sections=None) -> Path:
+    """Run every experiment (resumable) and write ``out_dir/report.md``; returns its path.
+
+    ``sections`` (names from :func:`report_sections`; default all) runs only those, e.g. to check one task's
+    part quickly; the report then holds just them. With ``progress`` a line per section goes to stderr.
+    Every output is written only if its content changed."""
+    from impedance_gym.evaluation.episodes import InvalidConfigError
+    from impedance_gym.evaluation.sweep.journal import write_if_changed
+
+    known = report_sections()
+    chosen = list(known) if sections is None else list(sections)
+    unknown = [s for s in chosen if s not in known]
+    if unknown or not chosen:
+        raise InvalidConfigError(f"report sections must be among {', '.join(known)}, got {chosen!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ctx = ReportContext(out, out / "runs", episodes, workers, progress)
+    text = [
+        "# Thesis reproduction report\n",
+        "Generated by `impedance-gym report` (`impedance_gym/evaluation/report.py`). Every table row is "
+        f"{episodes} seeded episodes of a scripted policy (seeds derived from the parameters, "
+        "`impedance-gym sweep` semantics); raw rows are in `runs/*/results.parquet`. Fixed impedance "
+        "K_P = 150, K_D = 22.5, M_d = 1 on every axis throughout. One force-limit setting holds for every "
+        f"experiment, its tables and its figures alike: {setting_text()}; each section states it. Measured "
+        "numbers to 3 significant digits, — where there is none; parameter values as set.\n",
+    ]
+    for i, name in enumerate(chosen, start=1):
+        what, write = known[name]
+        start = time.perf_counter()
+        if progress:
+            print(f"report [{i}/{len(chosen)}] {name}: {what} ...", file=sys.stderr, flush=True)
+        text.append(write(ctx))
+        if progress:
+            print(f"report [{i}/{len(chosen)}] {name}: done ({time.perf_counter() - start:.0f} s)", file=sys.stderr,
+                  flush=True)  # fmt: skip
     report = out / "report.md"
-    report.write_text("\n".join(text) + "\n")
+    write_if_changed(report, "\n".join(text) + "\n")
     return report
