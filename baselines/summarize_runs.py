@@ -9,8 +9,9 @@ For every run directory under ``--runs`` (one with ``run_config.json``; grouped 
   fixed stiffness, plus the scripted moving-goal policy on the same episode seeds.
 
 Writes ``runs.csv`` (one row per run), ``summary.csv`` (mean +- std over seeds), ``held_out.csv``,
-``summary.md`` (markdown tables) and ``learning_curves_<ENV>.png`` (mean +- std over seeds per action mode)
-into ``--out``.
+``summary.md`` (markdown tables), ``learning_curves_<ENV>.png`` (mean +- std over seeds per action mode) and
+``held_out_<ENV>.png`` into ``--out``. ``--replot-held-out`` only redraws the held-out figures from the
+``held_out.csv`` and ``runs.csv`` already in ``--out``.
 
     python baselines/summarize_runs.py --runs baselines/runs --out baselines/results \\
         --held-out ButtonPress-v0=50,100,200,400,800,1600 --episodes 20
@@ -85,24 +86,42 @@ def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: 
                                f"PPO on {env_id}: deterministic evaluation (mean over seeds, band = min..max)", out)
 
 
-def finish_success_plot(fig, ax, xlabel: str, ylabel: str, title: str, out: Path) -> Path:
+def finish_success_plot(fig, ax, xlabel: str, ylabel: str, title: str, out: Path, legend_outside: bool = False) -> Path:
     import matplotlib.pyplot as plt
+
+    from impedance_gym.evaluation.plots import save_figure
 
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
+    if legend_outside:  # beside the axes: nothing drawn hides under it
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    else:
+        ax.legend(fontsize=8)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    save_figure(fig, out, dpi=120)  # no version metadata, rewritten only if the drawing changed
     plt.close(fig)
     return out
 
 
+HELD_OUT_OFFSET = 0.025  # decades between neighbouring policies at one stiffness, so that their bars stay apart
+
+
+def stiffness_label(env_id: str) -> str:
+    """x-axis label with the unit of the env's stiffness (N/m for the button, N m/rad for knob and door)."""
+    try:
+        from impedance_gym.evaluation.sweep_plots import param_unit
+
+        unit = param_unit(env_id, "stiffness")
+    except ImportError:
+        unit = None
+    return f"environment stiffness k ({unit or 'units of the stiffness kwarg'}), fixed per block of episodes"
+
+
 def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path:
-    """Success rate vs fixed held-out stiffness: PPO per action mode (mean, band min..max over seeds) and the
-    scripted moving-goal policy."""
+    """Success rate vs fixed held-out stiffness: PPO per action mode (mean over seeds, bar min..max) and the
+    scripted moving-goal policy; the policies side by side at each stiffness, the legend beside the axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -110,21 +129,56 @@ def plot_held_out(held: list[dict], env_id: str, train_range, out: Path) -> Path
     import pandas as pd
 
     df = pd.DataFrame([h for h in held if h["env"] == env_id])
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    for i, mode in enumerate(MODES):
-        g = df[(df["action_mode"] == mode) & (df["policy"] == "ppo")]
-        if len(g):
-            stats = g.groupby("stiffness")["success_rate"].agg(["mean", "min", "max"])
-            ax.plot(stats.index, stats["mean"], color=f"C{i}", label=f"PPO {mode}", **STYLES[i])
-            ax.fill_between(stats.index, stats["min"], stats["max"], color=f"C{i}", alpha=0.15)
+    fig, ax = plt.subplots(figsize=(9.5, 4.2))
+    if train_range:
+        ax.axvspan(train_range[0], train_range[1], color="0.92", zorder=0,
+                   label=f"PPO training range\n{train_range[0]:g}-{train_range[1]:g} (sampled per episode)")
+    ppo = df[df["policy"] == "ppo"]
+    drawn = [(i, mode) for i, mode in enumerate(MODES) if (ppo["action_mode"] == mode).any()]
+    count = len(drawn) + 1  # and the scripted policy
+    seeds: set[int] = set()
+    for slot, (i, mode) in enumerate(drawn):
+        g = ppo[ppo["action_mode"] == mode]
+        stats = g.groupby("stiffness")["success_rate"].agg(["mean", "min", "max", "count"])
+        x = stats.index.to_numpy(dtype=float) * 10.0 ** (HELD_OUT_OFFSET * (slot - 0.5 * (count - 1)))
+        err = [stats["mean"] - stats["min"], stats["max"] - stats["mean"]]
+        seeds.add(int(stats["count"].max()))
+        ax.errorbar(x, stats["mean"], yerr=err, color=f"C{i}", capsize=3, lw=1.2, ms=5, zorder=3,
+                    label=f"PPO {mode}", **STYLES[i])
     scripted = df[df["policy"] == "moving-goal"].groupby("stiffness")["success_rate"].mean()
     if len(scripted):
-        ax.plot(scripted.index, scripted.values, "k--", marker="s", ms=4, label="scripted moving goal")
-    if train_range:
-        ax.axvspan(train_range[0], train_range[1], color="0.9", zorder=0, label="training range")
+        x = scripted.index.to_numpy(dtype=float) * 10.0 ** (HELD_OUT_OFFSET * 0.5 * (count - 1))
+        ax.plot(x, scripted.values, "k--", marker="s", ms=4, zorder=4, label="scripted moving goal")
     ax.set_xscale("log")
-    return finish_success_plot(fig, ax, "environment stiffness (fixed per block of episodes)", "success rate",
-                               f"{env_id}: held-out stiffness", out)
+    n = "/".join(str(k) for k in sorted(seeds)) or "no"
+    return finish_success_plot(fig, ax, stiffness_label(env_id), "success rate (fraction of episodes)",
+                               f"{env_id}: held-out stiffness (PPO: mean over {n} seeds, bar min..max; policies "
+                               "side by side at each k)", out, legend_outside=True)
+
+
+def _training_range(value):
+    """A run's training stiffness as runs.csv holds it ("[low, high]" or a number) -> (low, high) or None."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    value = json.loads(value) if isinstance(value, str) else value
+    if isinstance(value, (int, float)):
+        return (float(value), float(value))
+    return (float(value[0]), float(value[1]))
+
+
+def replot_held_out(results: Path) -> list[Path]:
+    """Redraw ``held_out_<ENV>.png`` from the committed ``held_out.csv`` and ``runs.csv`` in ``results`` (no
+    model is evaluated and no episode runs)."""
+    import pandas as pd
+
+    held = pd.read_csv(results / "held_out.csv").replace({np.nan: None}).to_dict("records")
+    runs = pd.read_csv(results / "runs.csv")
+    written = []
+    for env_id in sorted({h["env"] for h in held}):
+        ranges = runs[runs["env"] == env_id]["stiffness"]
+        train = _training_range(ranges.iloc[0]) if len(ranges) else None
+        written.append(plot_held_out(held, env_id, train, results / f"held_out_{env_id}.png"))
+    return written
 
 
 def read_cached(csv_file: Path, model: Path, values: str, episodes: int) -> list[dict] | None:
@@ -213,8 +267,16 @@ def main(argv: list[str] | None = None) -> str:
                         "omit to skip the held-out evaluation")
     p.add_argument("--episodes", type=int, default=20, help="held-out episodes per policy and stiffness")
     p.add_argument("--seed", type=int, default=1000, help="first held-out episode seed")
+    p.add_argument("--replot-held-out", action="store_true",
+                   help="only redraw the held-out figures in --out from its held_out.csv and runs.csv (no runs needed)")
     args = p.parse_args(argv)
     import pandas as pd
+
+    if args.replot_held_out:
+        paths = replot_held_out(Path(args.out))
+        text = "\n".join(str(path) for path in paths) + "\n"
+        print(text, end="")
+        return text
 
     root, out = Path(args.runs), Path(args.out)
     # finished runs only (train_ppo.py writes final_model.zip and timing.json last)
@@ -245,7 +307,7 @@ def main(argv: list[str] | None = None) -> str:
         group = [r for r in runs if r["env"] == env_id]
         plot_curves(group, env_id, args.threshold, out / f"learning_curves_{env_id}.png")
         if any(h["env"] == env_id for h in held):
-            plot_held_out(held, env_id, group[0]["stiffness"], out / f"held_out_{env_id}.png")
+            plot_held_out(held, env_id, _training_range(group[0]["stiffness"]), out / f"held_out_{env_id}.png")
     text = markdown(runs, held, args.threshold)
     (out / "summary.md").write_text(text)
     print(text)

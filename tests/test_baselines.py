@@ -249,3 +249,49 @@ def test_summary_steps_and_wall_clock_to_threshold(tmp_path):
     assert "not reached" in rows["goal_absolute"] and rows["goal_absolute"].rstrip().endswith("0/1 |")
     assert (tmp_path / "out" / "learning_curves_ButtonPress-v0.png").stat().st_size > 0
     assert (tmp_path / "out" / "runs.csv").is_file() and (tmp_path / "out" / "summary.csv").is_file()
+
+
+def test_held_out_figure_is_redrawn_from_the_results_tables_alone(tmp_path):
+    """--replot-held-out needs only held_out.csv and runs.csv (no model, no episode); the PPO modes are drawn
+    side by side as mean and min..max bars, without translucent bands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    rows = [{"env": "KnobTurn-v0", "action_mode": mode, "seed": float(seed), "policy": "ppo", "stiffness": k,
+             "episodes": 4, "success_rate": 0.25 * seed} for mode in ("goal_delta", "goal_absolute")
+            for seed in (0, 1, 2) for k in (2.0, 10.0)]  # fmt: skip
+    rows += [{"env": "KnobTurn-v0", "action_mode": "goal_delta", "seed": None, "policy": "moving-goal",
+              "stiffness": k, "episodes": 4, "success_rate": 1.0} for k in (2.0, 10.0)]  # fmt: skip
+    import pandas as pd
+
+    pd.DataFrame(rows).to_csv(tmp_path / "held_out.csv", index=False)
+    pd.DataFrame([{"run": "r", "env": "KnobTurn-v0", "action_mode": "goal_delta", "seed": 0,
+                   "stiffness": "[2.0, 10.0]"}]).to_csv(tmp_path / "runs.csv", index=False)  # fmt: skip
+    drawn = {}
+    original = summarize_runs.finish_success_plot
+
+    def keep(fig, ax, *args, **kwargs):
+        drawn["ax"] = ax
+        drawn["labels"] = ax.get_legend_handles_labels()[1]
+        drawn["xlabel"] = kwargs.get("xlabel", args[0])
+        drawn["bands"] = [c for c in ax.collections if isinstance(c, PolyCollection)]
+        drawn["x"] = [c.lines[0].get_xdata() for c in ax.containers if c.get_label().startswith("PPO")]
+        return original(fig, ax, *args, **kwargs)
+
+    summarize_runs.finish_success_plot, saved = keep, summarize_runs.finish_success_plot
+    try:
+        text = summarize_runs.main(["--out", str(tmp_path), "--replot-held-out"])
+    finally:
+        summarize_runs.finish_success_plot = saved
+    png = tmp_path / "held_out_KnobTurn-v0.png"
+    assert str(png) in text and png.read_bytes().startswith(b"\x89PNG") and b"Matplotlib" not in png.read_bytes()
+    assert sorted(drawn["labels"]) == ["PPO goal_absolute", "PPO goal_delta", "PPO training range\n2-10 (sampled "
+                                       "per episode)", "scripted moving goal"]  # only what is drawn
+    assert "(N m/rad)" in drawn["xlabel"]
+    assert drawn["bands"] == []  # the seeds' spread is a bar, not a band
+    delta, absolute = drawn["x"]
+    assert np.all(delta < [2.0, 10.0]) and np.all(absolute > delta)  # side by side at each stiffness
+    plt.close("all")
