@@ -52,12 +52,13 @@ def _num(value) -> str:
     return sig3(value)
 
 
-def setting_text() -> str:
-    """The report's force-limit setting in words (from :data:`REPORT_ENV_KWARGS`)."""
+def setting_text(markdown: bool = True) -> str:
+    """The report's force-limit setting in words (from :data:`REPORT_ENV_KWARGS`); plain text for figures."""
     from impedance_gym.evaluation.demo import force_limit_text
 
     limit = REPORT_ENV_KWARGS.get("max_force", 50.0)
-    return f"{force_limit_text(math.inf if limit is None else float(limit))} (`max_force={limit}`)"
+    tick = "`" if markdown else ""
+    return f"{force_limit_text(math.inf if limit is None else float(limit))} ({tick}max_force={limit}{tick})"
 
 
 def _setting(where: str) -> str:
@@ -168,9 +169,10 @@ def _button_figure(results, path: Path) -> dict[str, Any]:
     ax1.plot(ks, measured, "o", color="tab:orange", label="stationary goal, final travel (mean over seeds)")
     ax1.axhline(0.95 * 5.0, color="tab:green", ls=":", label="pressed: 95 % of 5 mm")
     ax1.set_xscale("log")
+    ax1.set_ylim(0.0, 5.6)  # the whole 5 mm travel: the "pressed" line stays clear of the legend
     ax1.set_xlabel("button stiffness k (N/m)")
     ax1.set_ylabel("button travel (mm)")
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, loc="lower left")
     ax1.grid(alpha=0.3)
     policies = (("moving-goal", "tab:blue", "o-", 0.97), ("stationary-goal", "tab:orange", "s--", 1.03))
     for policy, colour, style, shift in policies:
@@ -183,7 +185,7 @@ def _button_figure(results, path: Path) -> dict[str, Any]:
     ax2.set_ylabel("success rate (fraction of episodes)")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
-    fig.suptitle(f"ButtonPress-v0: where the stationary goal stops, and success vs stiffness ({setting_text()})",
+    fig.suptitle(f"ButtonPress-v0: where the stationary goal stops, and success vs stiffness ({setting_text(False)})",
                  fontsize=10)
     fig.tight_layout()
     _save(fig, path)
@@ -233,7 +235,7 @@ def _door_arc_figure(path: Path, seed: int = 0, env_kwargs: dict[str, Any] | Non
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y (m, world)")
     axes[1].legend(fontsize=8, loc="best")
-    fig.suptitle(f"DoorOpen-v0: achieved vs desired trajectory, xy view ({setting_text()}; cf. thesis figures "
+    fig.suptitle(f"DoorOpen-v0: achieved vs desired trajectory, xy view ({setting_text(False)}; cf. thesis figures "
                  "5.27, 5.30)", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
@@ -266,7 +268,7 @@ def _noise_figure(results, param: str, path: Path, xlabel: str) -> None:
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel(xlabel + " (0 drawn at the left edge)")
     ax.set_ylabel("success rate (fraction of episodes)")
-    ax.set_title(f"DoorOpen-v0, {setting_text()}", fontsize=9)
+    ax.set_title(f"DoorOpen-v0, {setting_text(False)}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
