@@ -146,3 +146,19 @@ def test_the_door_arc_figure_runs_with_the_report_setting(tmp_path, monkeypatch)
     assert seen == [{**report.DOOR_NOMINAL, **report.REPORT_ENV_KWARGS}] * 2
     assert arc["ended_by"] == {"stationary-goal": "time limit", "moving-goal": "success"}
     assert (tmp_path / "arc.png").is_file()
+
+
+def test_results_table_is_rewritten_only_when_its_content_changes(tmp_path):
+    from impedance_gym.evaluation.sweep.tables import write_results_table
+
+    table = pd.DataFrame({"stiffness": [10.0, 12.0], "is_success": pd.array([True, False], dtype="boolean"),
+                          "error": pd.Series([None, "RuntimeError: x"], dtype=object)})  # fmt: skip
+    path = tmp_path / "results.parquet"
+    assert write_results_table(path, table)
+    assert not write_results_table(path, table)
+    table.to_parquet(path, index=False, compression="gzip")  # other bytes (as another pyarrow writes), same table
+    other_bytes = path.read_bytes()
+    assert not write_results_table(path, table) and path.read_bytes() == other_bytes
+    changed = table.assign(stiffness=[10.0, 13.0])
+    assert write_results_table(path, changed)
+    assert pd.read_parquet(path)["stiffness"].tolist() == [10.0, 13.0]

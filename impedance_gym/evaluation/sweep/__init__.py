@@ -7,7 +7,8 @@ API: :func:`parse_values`, :func:`value_range`, :class:`ParamSpec`, :func:`expan
 :func:`specs_from_tokens` (the CLI's ``--param`` groups), :func:`plan_sweep` (a list of :class:`SweepTask`),
 :func:`validate_sweep`, :func:`run_sweep` (returns a :class:`SweepResult`), :func:`run_sweep_episode` (one row),
 :func:`build_results`, :func:`summarize_sweep`, :func:`wilson_interval`, :func:`format_summary`,
-:func:`write_outputs`, :class:`Journal`, :func:`atomic_write`.
+:func:`write_outputs` (each file written only if its content changed), :class:`Journal`, :func:`atomic_write`,
+:func:`write_if_changed`.
 
 Every env kwarg the task validates can be swept (``stiffness``, ``damping``, ``ft_noise_std``, ``joint_noise_std``,
 ``friction``, ``door_pos_range``, ...): values are numbers, ``[x,y,z]`` lists or words, and every grid point is
@@ -38,10 +39,11 @@ Outputs (in ``out_dir``)
   ``max_torque_ratio`` (max |tau_i|/limit_i before saturation), ``energy`` (J, below), ``torque_saturated``,
   ``unstable``, ``return``, ``env_stiffness``, the task's scalar ``info`` entries at the last step
   (ButtonPress-v0: ``button_travel``, ``button_max_travel`` (m), ``pressed``; KnobTurn-v0: ``knob_angle``,
-  ``knob_max_angle`` (rad), ``grasped``; DoorOpen-v0: ``door_angle``, ``door_max_angle`` (rad),
-  ``arc_deviation``, ``arc_deviation_max`` (m), ``hinge_torque`` (N m), ``target_angle``, ``grasped``),
+  ``knob_max_angle`` (rad), ``knob_axis_moment`` (N m), ``grasped``; DoorOpen-v0: ``door_angle``,
+  ``door_max_angle`` (rad), ``arc_deviation``, ``arc_deviation_max`` (m), ``hinge_torque`` (N m), ``target_angle``,
+  ``grasped``),
   ``<key>_max`` (max |info[key]| over the env steps for the keys the task lists in ``Task.track_abs_max``,
-  e.g. DoorOpen-v0's ``hinge_torque_max``) and ``error`` (None, or
+  e.g. DoorOpen-v0's ``hinge_torque_max``, KnobTurn-v0's ``knob_axis_moment_max``) and ``error`` (None, or
   ``"ExceptionType: message"`` when the episode raised or its worker process died; the metrics are then NaN).
 * ``summary.csv``: per parameter point x policy: ``episodes`` (without errors), ``successes``,
   ``success_rate`` with its 95 % Wilson interval (``ci_low``, ``ci_high``), ``mean_peak_force``,

@@ -129,14 +129,20 @@ def check_table(rows: Iterable[dict[str, Any]], param_names: Sequence[str]) -> N
 
 
 def _same_table(path: Path, table) -> bool:
-    """Does the parquet file at ``path`` hold ``table`` (same columns, dtypes and values)? False if unreadable."""
+    """Does the parquet file at ``path`` hold ``table`` (same columns, same values, missing where it is
+    missing)? Compared as Python objects, since the dtypes read back may differ from those written (text
+    columns come back as pandas' string dtype). False if the file cannot be read."""
     import pandas as pd
 
     try:
         old = pd.read_parquet(path)
     except Exception:  # noqa: BLE001 -- missing, torn or foreign file: write it
         return False
-    return list(old.columns) == list(table.columns) and old.dtypes.equals(table.dtypes) and old.equals(table)
+
+    def plain(df):
+        return df.astype(object).where(df.notna(), None).reset_index(drop=True)
+
+    return list(old.columns) == list(table.columns) and len(old) == len(table) and plain(old).equals(plain(table))
 
 
 def write_results_table(path: Path, results) -> bool:
