@@ -82,7 +82,7 @@ def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: 
         ax.plot(grid, ys.mean(0), color=f"C{i}", ms=3, label=f"{mode} ({len(group)} seeds)", **STYLES[i])
         ax.fill_between(grid, ys.min(0), ys.max(0), color=f"C{i}", alpha=0.2)
     ax.axhline(threshold, color="0.5", ls=":", lw=1)
-    return finish_success_plot(fig, ax, "environment steps", "evaluation success rate",
+    return finish_success_plot(fig, ax, "environment steps", "evaluation success rate (fraction of episodes)",
                                f"PPO on {env_id}: deterministic evaluation (mean over seeds, band = min..max)", out)
 
 
