@@ -327,7 +327,7 @@ def test_experiment_is_registered_and_its_report_puts_the_model_beside_the_measu
     monkeypatch.setattr("impedance_gym.tasks.drawer.REPORT_FRICTIONS", (2.0, 10.0))
     text = exp.report(ReportContext(tmp_path, tmp_path / "runs", 1, 1, False))
     assert "## DrawerPull-v0" in text
-    assert "| 2 | moving-goal | 1.00 (1/1)" in text and "| 10 | stationary-goal | 0.00 (0/1)" in text
+    assert "| 2 | moving-goal | 1.00 (1/1)" in text and "| 10 | stationary-goal | 0 (0/1)" in text
     for f in (2.0, 10.0):  # the static model's stall opening in the table, in cm
         assert f"| {f:g} | {100 * stall_opening(0.2, f, 5.0):.2f} |" in text
     assert "The moving goal succeeds at every friction." in text
