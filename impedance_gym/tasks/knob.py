@@ -202,9 +202,13 @@ class KnobTurnTask(Task):
         world frame, noisy with ``ft_noise_std``); referred to the centre c it is ``m_tip + (tip - c) x f``,
         and its component along the axis is what turns the knob: k theta when held still against the spring.
         """
-        wrench = self.sim.measured_wrench
-        moment = wrench[3:] + np.cross(self.tip - self.knob_centre, wrench[:3])
-        return float(moment @ self.knob_axis)
+        fx, fy, fz, mx, my, mz = self.sim.measured_wrench.tolist()  # scalar math: np.cross costs ~5 us per step
+        tx, ty, tz = self.tip.tolist()
+        cx, cy, cz = self.knob_centre.tolist()
+        ax, ay, az = self.knob_axis.tolist()
+        rx, ry, rz = tx - cx, ty - cy, tz - cz
+        return (ax * (mx + ry * fz - rz * fy) + ay * (my + rz * fx - rx * fz)
+                + az * (mz + rx * fy - ry * fx))  # fmt: skip
 
     def grasping_rotation(self, ready_rotation: np.ndarray) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the knob axis."""
