@@ -1,0 +1,210 @@
+"""Wipe-v0 beside its direct peer, robosuite's Wipe: env steps/s and the force-in-band share, in one run.
+
+Run (this project's environment; the robosuite venv from ``benchmarks/setup_robosuite_venv.sh``):
+
+    .venv/bin/python benchmarks/wipe_vs_robosuite.py [--seconds 10] [--seeds 5] [--seed 0] \\
+        [--robosuite-python /tmp/rsvenv/bin/python] [--json out.json]
+
+In this process, on Wipe-v0 (default kwargs: stiffness and height offset sampled per reset):
+* ``random``: ``env.step`` with uniform random ``goal_delta`` actions for ``--seconds`` of wall time,
+  resetting on termination or truncation (resets inside the timing, as in ``step_speed.py``);
+* the ``moving-goal`` and ``stationary-goal`` scripted policies, one episode per seed (``--seeds``
+  episodes from ``--seed`` on): the force-in-band share is the share of env steps from the first contact
+  (``info["in_contact"]``) to the end of the episode with ``|info["normal_force"] - force_target| <=
+  force_tolerance`` (Wipe-v0's band, 5 +- 1 N by default, read from the task); Wipe-v0's own score, the
+  stroke coverage and success, beside it.
+Then, with ``--robosuite-python``, ``benchmarks/robosuite_wipe.py`` runs under that interpreter in a
+subprocess with the same ``--seconds``/``--seeds``/``--seed`` and band, right after, on the same machine.
+Prints Markdown tables (and the load average before and after each part); ``--json`` writes everything.
+Nothing here is a test; no thresholds. Timings on a shared machine move by 30-50 % between runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import impedance_gym  # noqa: F401  (registers the envs)
+from impedance_gym.policies import make_policy
+
+ENV_ID = "Wipe-v0"
+POLICIES = ("moving-goal", "stationary-goal")
+ROBOSUITE_SCRIPT = Path(__file__).with_name("robosuite_wipe.py")
+
+
+def random_speed(seconds: float, seed: int) -> dict:
+    env = gym.make(ENV_ID)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    for _ in range(10):  # compile / warm up
+        env.step(env.action_space.sample())
+    env.reset(seed=seed)
+    steps = resets = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        steps += 1
+        if terminated or truncated:
+            env.reset()
+            resets += 1
+    wall = time.perf_counter() - t0
+    control_dt = env.unwrapped.frame_skip * env.unwrapped.model.opt.timestep
+    env.close()
+    return {"env_steps": steps, "wall_s": wall, "resets": resets, "env_steps_per_s": steps / wall,
+            "sim_s_per_wall_s": steps * control_dt / wall}  # fmt: skip
+
+
+def policy_episode(env, policy, seed: int, target: float, tolerance: float) -> dict:
+    obs, info = env.reset(seed=seed)
+    steps = counted = in_band = 0
+    forces: list[float] = []
+    started = False
+    t0 = time.perf_counter()
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        steps += 1
+        started = started or bool(info["in_contact"])
+        if started:
+            counted += 1
+            in_band += abs(info["normal_force"] - target) <= tolerance
+            forces.append(info["normal_force"])
+        if terminated or truncated:
+            break
+    wall = time.perf_counter() - t0
+    return {"seed": seed, "env_steps": steps, "steps_after_first_contact": counted,
+            "force_in_band_share": in_band / counted if counted else 0.0,
+            "mean_force": float(np.mean(forces)) if forces else 0.0,
+            "force_std": float(np.std(forces)) if forces else 0.0,
+            "stroke_coverage": float(info["stroke_coverage"]), "is_success": bool(info["is_success"]),
+            "env_stiffness": float(info["env_stiffness"]), "env_height_offset": float(info["env_height_offset"]),
+            "env_steps_per_s": steps / wall}  # fmt: skip
+
+
+def policy_summary(name: str, seeds: list[int], target: float, tolerance: float) -> dict:
+    env = gym.make(ENV_ID)
+    policy = make_policy(name, env)
+    episodes = [policy_episode(env, policy, seed, target, tolerance) for seed in seeds]
+    env.close()
+    shares = [e["force_in_band_share"] for e in episodes]
+    return {"name": name, "episodes": episodes,
+            "force_in_band_share_mean": float(np.mean(shares)), "force_in_band_share_min": float(np.min(shares)),
+            "force_in_band_share_max": float(np.max(shares)),
+            "mean_force": float(np.mean([e["mean_force"] for e in episodes])),
+            "stroke_coverage_mean": float(np.mean([e["stroke_coverage"] for e in episodes])),
+            "successes": sum(e["is_success"] for e in episodes),
+            "env_steps_per_s": float(np.mean([e["env_steps_per_s"] for e in episodes]))}  # fmt: skip
+
+
+def measure_wipe(seconds: float, n_seeds: int, seed: int) -> dict:
+    env = gym.make(ENV_ID)
+    task = env.unwrapped.task
+    target, tolerance = float(task.force_target), float(task.force_tolerance)
+    control_hz = 1.0 / (env.unwrapped.frame_skip * env.unwrapped.model.opt.timestep)
+    physics_dt = float(env.unwrapped.model.opt.timestep)
+    frame_skip = int(env.unwrapped.frame_skip)
+    env.close()
+    load_before = os.getloadavg()
+    random = random_speed(seconds, seed)
+    seeds = list(range(seed, seed + n_seeds))
+    policies = {name: policy_summary(name, seeds, target, tolerance) for name in POLICIES}
+    return {"env": ENV_ID, "robot": "Baxter arm (7 DOF)", "controller": "task-space impedance, K_P 150 N/m",
+            "control_freq_hz": control_hz, "physics_dt_s": physics_dt, "physics_steps_per_env_step": frame_skip,
+            "impedance_gym": impedance_gym.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "python": platform.python_version(), "band": [target, tolerance], "load_before": load_before,
+            "load_after": os.getloadavg(), "random": random, "policies": policies}  # fmt: skip
+
+
+def measure_robosuite(python: str, seconds: float, n_seeds: int, seed: int, band: list[float]) -> dict:
+    command = [python, str(ROBOSUITE_SCRIPT), "--seconds", str(seconds), "--seeds", str(n_seeds),
+               "--seed", str(seed), "--target", str(band[0]), "--tolerance", str(band[1])]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if done.returncode != 0 or not lines:
+        tail = "\n".join(done.stderr.strip().splitlines()[-15:])
+        return {"error": f"{' '.join(command)} exited {done.returncode}:\n{tail}"}
+    return json.loads(lines[-1])
+
+
+def pct(share: float) -> str:
+    return f"{100 * share:.1f} %"
+
+
+def tables(wipe: dict, robosuite: dict | None) -> str:
+    rows = ["| env | robot, control | MuJoCo | env steps/s (random actions) | physics steps/s | simulated s / wall s "
+            "| resets |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    parts = [wipe] + ([robosuite] if robosuite and "error" not in robosuite else [])
+    for p in parts:
+        version = f"impedance-gym {p['impedance_gym']}" if "impedance_gym" in p else f"robosuite {p['robosuite']}"
+        r = p["random"]
+        rows.append(f"| {p['env']} ({version}) | {p['robot']}, {p['control_freq_hz']:g} Hz "
+                    f"({p['physics_steps_per_env_step']} x {1e3 * p['physics_dt_s']:g} ms) | {p['mujoco']} | "
+                    f"{r['env_steps_per_s']:,.0f} ({r['env_steps']:,} steps in {r['wall_s']:.1f} s) | "
+                    f"{r['env_steps_per_s'] * p['physics_steps_per_env_step']:,.0f} | "
+                    f"{r['sim_s_per_wall_s']:.1f} | {r['resets']} |")  # fmt: skip
+    if len(parts) == 2:
+        ratio = wipe["random"]["env_steps_per_s"] / robosuite["random"]["env_steps_per_s"]
+        sim_ratio = wipe["random"]["sim_s_per_wall_s"] / robosuite["random"]["sim_s_per_wall_s"]
+        rows.append(f"\nWipe-v0 / robosuite Wipe: {ratio:.1f}x the env steps/s, {sim_ratio:.1f}x the simulated "
+                    "seconds per wall second.")  # fmt: skip
+    target, tolerance = wipe["band"]
+    rows += ["", f"| env | policy | episodes | force in {target:g} +- {tolerance:g} N after first contact "
+             "(mean, min-max over seeds) | mean force after first contact (N) | task's own score |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, s in wipe["policies"].items():
+        rows.append(f"| {ENV_ID} | {name} | {len(s['episodes'])} | {pct(s['force_in_band_share_mean'])} "
+                    f"({pct(s['force_in_band_share_min'])}-{pct(s['force_in_band_share_max'])}) | "
+                    f"{s['mean_force']:.2f} | stroke in band {pct(s['stroke_coverage_mean'])}, "
+                    f"success {s['successes']}/{len(s['episodes'])} |")  # fmt: skip
+    if len(parts) == 2:
+        s = robosuite["policy"]
+        rows.append(f"| robosuite Wipe | {s['name']} | {len(s['episodes'])} | "
+                    f"{pct(s['force_in_band_share_mean'])} ({pct(s['force_in_band_share_min'])}-"
+                    f"{pct(s['force_in_band_share_max'])}); wrist sensor {pct(s['sensor_force_in_band_share_mean'])} | "
+                    f"{s['mean_force']:.2f} | markers wiped {s['markers_wiped_mean']:.1f} / "
+                    f"{s['episodes'][0]['markers']} (the script does not aim for them) |")  # fmt: skip
+    rows.append("")
+    for p in parts:
+        before, after = p["load_before"], p["load_after"]
+        rows.append(f"Load average (1, 5, 15 min) around {p['env']}: before {before[0]:.2f} {before[1]:.2f} "
+                    f"{before[2]:.2f}, after {after[0]:.2f} {after[1]:.2f} {after[2]:.2f}.")  # fmt: skip
+    if robosuite and "error" in robosuite:
+        rows.append(f"\nrobosuite Wipe not measured: {robosuite['error']}")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds of random actions, per env")
+    parser.add_argument("--seeds", type=int, default=5, help="scripted-policy episodes per policy (one per seed)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--robosuite-python", help="the robosuite venv's python (setup_robosuite_venv.sh)")
+    parser.add_argument("--json", type=Path, help="write all measurements to this file")
+    args = parser.parse_args()
+
+    started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    wipe = measure_wipe(args.seconds, args.seeds, args.seed)
+    robosuite = None
+    if args.robosuite_python:
+        robosuite = measure_robosuite(args.robosuite_python, args.seconds, args.seeds, args.seed, wipe["band"])
+    machine = {"started": started, "cpus": os.cpu_count(), "platform": platform.platform(),
+               "processor": platform.processor() or platform.machine()}  # fmt: skip
+    print(f"{started}, {machine['cpus']} CPUs, {machine['platform']}; "
+          f"{' '.join(sys.argv[1:]) or '(defaults)'}\n")  # fmt: skip
+    print(tables(wipe, robosuite))
+    if args.json:
+        args.json.write_text(json.dumps({"machine": machine, "args": vars(args) | {"json": str(args.json)},
+                                         "wipe": wipe, "robosuite": robosuite}, indent=1) + "\n")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
