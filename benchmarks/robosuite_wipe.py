@@ -18,7 +18,8 @@ Wipe-v0, in the same invocation. It prints ONE JSON line on stdout (robosuite's 
 robosuite has no force band of its own (its score is the share of dirt markers wiped), so the force-in-band
 share is defined as for Wipe-v0 (``impedance_gym/tasks/wipe.py``): per episode, the share of env steps from the
 first contact on (contact force > 0.05 N) to the end of the episode with ``|F_n - target| <= tolerance``
-(5 +- 1 N by default: pass Wipe-v0's ``--target``/``--tolerance``). ``F_n`` is sampled once per env step,
+(5 +- 1 N by default: pass Wipe-v0's ``--target``/``--tolerance``); also the env steps from the first
+contact to the first step in the band and the share in the band from that step on. ``F_n`` is sampled once per env step,
 after the step, in two ways:
 
 * ``contact`` (the headline, like Wipe-v0's ``info["normal_force"]``, the true force): the world-z
@@ -60,6 +61,12 @@ GAIN = 0.002  # a_z per N of force error per env step
 SWEEP_SPEED = 0.15  # a_y while in contact (x 0.05 m per unit: a 7.5 mm lead on the current position)
 SWEEP_HALF = 0.25  # m: the sweep turns at |y| = 0.25
 APPROACH_HEIGHT = 0.04  # m above the table top: fast descent above it, slow below
+
+
+def mean_or_none(values: list) -> float | None:
+    """Mean of the values that are not None (None if there are none)."""
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def make_env(horizon: int, control_freq: int, seed: int):
@@ -133,6 +140,7 @@ def press_and_sweep(env, forces: ForceReader, seed: int, horizon: int, target: f
     q0 = obs["robot0_eef_quat"].copy()
     touched, a_z, direction = False, -0.4, 1.0
     counted = in_band_contact = in_band_sensor = 0
+    first_in_band: int | None = None  # counted steps before the first in-band one
     contact_forces: list[float] = []
     started = False
     t0 = time.perf_counter()
@@ -163,7 +171,10 @@ def press_and_sweep(env, forces: ForceReader, seed: int, horizon: int, target: f
         started = started or f_contact > CONTACT_FORCE
         if started:
             counted += 1
-            in_band_contact += abs(f_contact - target) <= tolerance
+            good = abs(f_contact - target) <= tolerance
+            if good and first_in_band is None:
+                first_in_band = counted - 1
+            in_band_contact += good
             in_band_sensor += abs(f_sensor - target) <= tolerance
             contact_forces.append(f_contact)
         if done:
@@ -172,6 +183,8 @@ def press_and_sweep(env, forces: ForceReader, seed: int, horizon: int, target: f
     return {"seed": seed, "env_steps": steps, "steps_after_first_contact": counted,
             "force_in_band_share": in_band_contact / counted if counted else 0.0,
             "sensor_force_in_band_share": in_band_sensor / counted if counted else 0.0,
+            "steps_to_band": first_in_band,
+            "hold_share": in_band_contact / (counted - first_in_band) if first_in_band is not None else 0.0,
             "mean_force": float(np.mean(contact_forces)) if contact_forces else 0.0,
             "force_std": float(np.std(contact_forces)) if contact_forces else 0.0,
             "markers_wiped": len(env.wiped_markers), "markers": env.num_markers,
@@ -214,6 +227,8 @@ def main() -> None:
             "force_in_band_share_max": float(np.max(shares)) if shares else 0.0,
             "force_in_band_share_pooled": (sum(e["force_in_band_share"] * e["steps_after_first_contact"]
                                                for e in episodes) / counted) if counted else 0.0,
+            "hold_share_mean": float(np.mean([e["hold_share"] for e in episodes])) if episodes else 0.0,
+            "steps_to_band_mean": mean_or_none([e["steps_to_band"] for e in episodes]),
             "sensor_force_in_band_share_mean": float(np.mean([e["sensor_force_in_band_share"] for e in episodes])),
             "mean_force": float(np.mean([e["mean_force"] for e in episodes])),
             "markers_wiped_mean": float(np.mean([e["markers_wiped"] for e in episodes])),

@@ -11,8 +11,9 @@ In this process, on Wipe-v0 (default kwargs: stiffness and height offset sampled
 * the ``moving-goal`` and ``stationary-goal`` scripted policies, one episode per seed (``--seeds``
   episodes from ``--seed`` on): the force-in-band share is the share of env steps from the first contact
   (``info["in_contact"]``) to the end of the episode with ``|info["normal_force"] - force_target| <=
-  force_tolerance`` (Wipe-v0's band, 5 +- 1 N by default, read from the task); Wipe-v0's own score, the
-  stroke coverage and success, beside it.
+  force_tolerance`` (Wipe-v0's band, 5 +- 1 N by default, read from the task); also the env steps from
+  the first contact to the first step in the band (the press transient) and the share in the band from that
+  step on (holding it); Wipe-v0's own score, the stroke coverage and success, beside it.
 Then, with ``--robosuite-python``, ``benchmarks/robosuite_wipe.py`` runs under that interpreter in a
 subprocess with the same ``--seconds``/``--seeds``/``--seed`` and band, right after, on the same machine.
 Prints Markdown tables (and the load average before and after each part); ``--json`` writes everything.
@@ -42,6 +43,12 @@ POLICIES = ("moving-goal", "stationary-goal")
 ROBOSUITE_SCRIPT = Path(__file__).with_name("robosuite_wipe.py")
 
 
+def mean_or_none(values: list) -> float | None:
+    """Mean of the values that are not None (None if there are none)."""
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
 def random_speed(seconds: float, seed: int) -> dict:
     env = gym.make(ENV_ID)
     env.action_space.seed(seed)
@@ -67,6 +74,7 @@ def random_speed(seconds: float, seed: int) -> dict:
 def policy_episode(env, policy, seed: int, target: float, tolerance: float) -> dict:
     obs, info = env.reset(seed=seed)
     steps = counted = in_band = 0
+    first_in_band: int | None = None  # counted steps before the first in-band one
     forces: list[float] = []
     started = False
     t0 = time.perf_counter()
@@ -76,13 +84,18 @@ def policy_episode(env, policy, seed: int, target: float, tolerance: float) -> d
         started = started or bool(info["in_contact"])
         if started:
             counted += 1
-            in_band += abs(info["normal_force"] - target) <= tolerance
+            good = abs(info["normal_force"] - target) <= tolerance
+            if good and first_in_band is None:
+                first_in_band = counted - 1
+            in_band += good
             forces.append(info["normal_force"])
         if terminated or truncated:
             break
     wall = time.perf_counter() - t0
     return {"seed": seed, "env_steps": steps, "steps_after_first_contact": counted,
             "force_in_band_share": in_band / counted if counted else 0.0,
+            "steps_to_band": first_in_band,
+            "hold_share": in_band / (counted - first_in_band) if first_in_band is not None else 0.0,
             "mean_force": float(np.mean(forces)) if forces else 0.0,
             "force_std": float(np.std(forces)) if forces else 0.0,
             "stroke_coverage": float(info["stroke_coverage"]), "is_success": bool(info["is_success"]),
@@ -99,6 +112,8 @@ def policy_summary(name: str, seeds: list[int], target: float, tolerance: float)
     return {"name": name, "episodes": episodes,
             "force_in_band_share_mean": float(np.mean(shares)), "force_in_band_share_min": float(np.min(shares)),
             "force_in_band_share_max": float(np.max(shares)),
+            "hold_share_mean": float(np.mean([e["hold_share"] for e in episodes])),
+            "steps_to_band_mean": mean_or_none([e["steps_to_band"] for e in episodes]),
             "mean_force": float(np.mean([e["mean_force"] for e in episodes])),
             "stroke_coverage_mean": float(np.mean([e["stroke_coverage"] for e in episodes])),
             "successes": sum(e["is_success"] for e in episodes),
@@ -139,6 +154,10 @@ def pct(share: float) -> str:
     return f"{100 * share:.1f} %"
 
 
+def steps(value: float | None) -> str:
+    return "never" if value is None else f"{value:.1f}"
+
+
 def tables(wipe: dict, robosuite: dict | None) -> str:
     rows = ["| env | robot, control | MuJoCo | env steps/s (random actions) | physics steps/s | simulated s / wall s "
             "| resets |", "|---|---|---|---|---|---|---|"]  # fmt: skip
@@ -158,19 +177,22 @@ def tables(wipe: dict, robosuite: dict | None) -> str:
                     "seconds per wall second.")  # fmt: skip
     target, tolerance = wipe["band"]
     rows += ["", f"| env | policy | episodes | force in {target:g} +- {tolerance:g} N after first contact "
-             "(mean, min-max over seeds) | mean force after first contact (N) | task's own score |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+             "(mean, min-max over seeds) | env steps from first contact into the band | in band from then on | "
+             "mean force after first contact (N) | task's own score |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, s in wipe["policies"].items():
         rows.append(f"| {ENV_ID} | {name} | {len(s['episodes'])} | {pct(s['force_in_band_share_mean'])} "
                     f"({pct(s['force_in_band_share_min'])}-{pct(s['force_in_band_share_max'])}) | "
-                    f"{s['mean_force']:.2f} | stroke in band {pct(s['stroke_coverage_mean'])}, "
+                    f"{steps(s['steps_to_band_mean'])} | {pct(s['hold_share_mean'])} | {s['mean_force']:.2f} | "
+                    f"stroke in band {pct(s['stroke_coverage_mean'])}, "
                     f"success {s['successes']}/{len(s['episodes'])} |")  # fmt: skip
     if len(parts) == 2:
         s = robosuite["policy"]
         rows.append(f"| robosuite Wipe | {s['name']} | {len(s['episodes'])} | "
                     f"{pct(s['force_in_band_share_mean'])} ({pct(s['force_in_band_share_min'])}-"
                     f"{pct(s['force_in_band_share_max'])}); wrist sensor {pct(s['sensor_force_in_band_share_mean'])} | "
-                    f"{s['mean_force']:.2f} | markers wiped {s['markers_wiped_mean']:.1f} / "
+                    f"{steps(s['steps_to_band_mean'])} | {pct(s['hold_share_mean'])} | {s['mean_force']:.2f} | "
+                    f"markers wiped {s['markers_wiped_mean']:.1f} / "
                     f"{s['episodes'][0]['markers']} (the script does not aim for them) |")  # fmt: skip
     rows.append("")
     for p in parts:
