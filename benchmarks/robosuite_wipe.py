@@ -191,10 +191,26 @@ def press_and_sweep(env, forces: ForceReader, seed: int, horizon: int, target: f
             "env_steps_per_s": steps / wall}  # fmt: skip
 
 
+def summary(episodes: list[dict], horizon: int) -> dict:
+    shares = [e["force_in_band_share"] for e in episodes]
+    counted = sum(e["steps_after_first_contact"] for e in episodes)
+    return {"name": "press-and-sweep", "horizon": horizon, "episodes": episodes,
+            "force_in_band_share_mean": float(np.mean(shares)), "force_in_band_share_min": float(np.min(shares)),
+            "force_in_band_share_max": float(np.max(shares)),
+            "force_in_band_share_pooled": (sum(e["force_in_band_share"] * e["steps_after_first_contact"]
+                                               for e in episodes) / counted) if counted else 0.0,
+            "hold_share_mean": float(np.mean([e["hold_share"] for e in episodes])),
+            "steps_to_band_mean": mean_or_none([e["steps_to_band"] for e in episodes]),
+            "sensor_force_in_band_share_mean": float(np.mean([e["sensor_force_in_band_share"] for e in episodes])),
+            "mean_force": float(np.mean([e["mean_force"] for e in episodes])),
+            "markers_wiped_mean": float(np.mean([e["markers_wiped"] for e in episodes])),
+            "env_steps_per_s": float(np.mean([e["env_steps_per_s"] for e in episodes]))}  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds of random actions")
-    parser.add_argument("--seeds", type=int, default=5, help="scripted-policy episodes (one per seed)")
+    parser.add_argument("--seeds", type=int, default=5, help="scripted-policy episodes (one per seed; 0: none)")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--horizon", type=int, default=240, help="env steps per scripted episode")
     parser.add_argument("--control-freq", type=int, default=20)
@@ -210,8 +226,6 @@ def main() -> None:
     random = random_speed(env, args.seconds, args.seed)
     episodes = [press_and_sweep(env, ForceReader(env), args.seed + i, args.horizon, args.target, args.tolerance)
                 for i in range(args.seeds)]  # fmt: skip
-    shares = [e["force_in_band_share"] for e in episodes]
-    counted = sum(e["steps_after_first_contact"] for e in episodes)
     result = {
         "env": "robosuite Wipe", "robot": "Panda", "controller": "OSC_POSE (BASIC composite config)",
         "control_freq_hz": args.control_freq, "physics_dt_s": float(env.model_timestep),
@@ -219,21 +233,7 @@ def main() -> None:
         "robosuite": robosuite.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
         "python": platform.python_version(), "make_s": make_s, "load_before": load_before,
         "load_after": os.getloadavg(), "band": [args.target, args.tolerance],
-        "random": random,
-        "policy": {
-            "name": "press-and-sweep", "horizon": args.horizon, "episodes": episodes,
-            "force_in_band_share_mean": float(np.mean(shares)) if shares else 0.0,
-            "force_in_band_share_min": float(np.min(shares)) if shares else 0.0,
-            "force_in_band_share_max": float(np.max(shares)) if shares else 0.0,
-            "force_in_band_share_pooled": (sum(e["force_in_band_share"] * e["steps_after_first_contact"]
-                                               for e in episodes) / counted) if counted else 0.0,
-            "hold_share_mean": float(np.mean([e["hold_share"] for e in episodes])) if episodes else 0.0,
-            "steps_to_band_mean": mean_or_none([e["steps_to_band"] for e in episodes]),
-            "sensor_force_in_band_share_mean": float(np.mean([e["sensor_force_in_band_share"] for e in episodes])),
-            "mean_force": float(np.mean([e["mean_force"] for e in episodes])),
-            "markers_wiped_mean": float(np.mean([e["markers_wiped"] for e in episodes])),
-            "env_steps_per_s": float(np.mean([e["env_steps_per_s"] for e in episodes])),
-        },
+        "random": random, "policy": summary(episodes, args.horizon) if episodes else None,
     }  # fmt: skip
     env.close()
     print(json.dumps(result))

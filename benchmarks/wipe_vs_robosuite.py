@@ -3,7 +3,7 @@
 Run (this project's environment; the robosuite venv from ``benchmarks/setup_robosuite_venv.sh``):
 
     .venv/bin/python benchmarks/wipe_vs_robosuite.py [--seconds 10] [--seeds 5] [--seed 0] \\
-        [--robosuite-python /tmp/rsvenv/bin/python] [--json out.json]
+        [--repeats 2] [--robosuite-python /tmp/rsvenv/bin/python] [--json out.json]
 
 In this process, on Wipe-v0 (default kwargs: stiffness and height offset sampled per reset):
 * ``random``: ``env.step`` with uniform random ``goal_delta`` actions for ``--seconds`` of wall time,
@@ -14,10 +14,13 @@ In this process, on Wipe-v0 (default kwargs: stiffness and height offset sampled
   force_tolerance`` (Wipe-v0's band, 5 +- 1 N by default, read from the task); also the env steps from
   the first contact to the first step in the band (the press transient) and the share in the band from that
   step on (holding it); Wipe-v0's own score, the stroke coverage and success, beside it.
-Then, with ``--robosuite-python``, ``benchmarks/robosuite_wipe.py`` runs under that interpreter in a
-subprocess with the same ``--seconds``/``--seeds``/``--seed`` and band, right after, on the same machine.
-Prints Markdown tables (and the load average before and after each part); ``--json`` writes everything.
-Nothing here is a test; no thresholds. Timings on a shared machine move by 30-50 % between runs.
+With ``--robosuite-python``, ``benchmarks/robosuite_wipe.py`` runs under that interpreter in a subprocess
+(the same ``--seconds``, ``--seeds``, ``--seed`` and band), in the same invocation on the same machine.
+The random-action measurements alternate, ``--repeats`` times: Wipe-v0, robosuite (with its scripted
+episodes the first time), Wipe-v0, robosuite (random actions only), ...; the table shows the best of each,
+and all of them. Timings on a shared machine move by 30-50 % between runs, so read the ratio of the two.
+Prints Markdown tables and the 1-minute load average after each measurement; ``--json`` writes everything.
+Nothing here is a test; no thresholds.
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ def random_speed(seconds: float, seed: int) -> dict:
     control_dt = env.unwrapped.frame_skip * env.unwrapped.model.opt.timestep
     env.close()
     return {"env_steps": steps, "wall_s": wall, "resets": resets, "env_steps_per_s": steps / wall,
-            "sim_s_per_wall_s": steps * control_dt / wall}  # fmt: skip
+            "sim_s_per_wall_s": steps * control_dt / wall, "load_after": os.getloadavg()}  # fmt: skip
 
 
 def policy_episode(env, policy, seed: int, target: float, tolerance: float) -> dict:
@@ -120,7 +123,8 @@ def policy_summary(name: str, seeds: list[int], target: float, tolerance: float)
             "env_steps_per_s": float(np.mean([e["env_steps_per_s"] for e in episodes]))}  # fmt: skip
 
 
-def measure_wipe(seconds: float, n_seeds: int, seed: int) -> dict:
+def measure_wipe(n_seeds: int, seed: int) -> dict:
+    """Wipe-v0's description and its scripted policies' episodes (the random-action speed is measured apart)."""
     env = gym.make(ENV_ID)
     task = env.unwrapped.task
     target, tolerance = float(task.force_target), float(task.force_tolerance)
@@ -128,21 +132,22 @@ def measure_wipe(seconds: float, n_seeds: int, seed: int) -> dict:
     physics_dt = float(env.unwrapped.model.opt.timestep)
     frame_skip = int(env.unwrapped.frame_skip)
     env.close()
-    load_before = os.getloadavg()
-    random = random_speed(seconds, seed)
     seeds = list(range(seed, seed + n_seeds))
     policies = {name: policy_summary(name, seeds, target, tolerance) for name in POLICIES}
     return {"env": ENV_ID, "robot": "Baxter arm (7 DOF)", "controller": "task-space impedance, K_P 150 N/m",
             "control_freq_hz": control_hz, "physics_dt_s": physics_dt, "physics_steps_per_env_step": frame_skip,
             "impedance_gym": impedance_gym.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-            "python": platform.python_version(), "band": [target, tolerance], "load_before": load_before,
-            "load_after": os.getloadavg(), "random": random, "policies": policies}  # fmt: skip
+            "python": platform.python_version(), "band": [target, tolerance], "policies": policies,
+            "load_after_policies": os.getloadavg()}  # fmt: skip
 
 
 def measure_robosuite(python: str, seconds: float, n_seeds: int, seed: int, band: list[float]) -> dict:
     command = [python, str(ROBOSUITE_SCRIPT), "--seconds", str(seconds), "--seeds", str(n_seeds),
                "--seed", str(seed), "--target", str(band[0]), "--tolerance", str(band[1])]  # fmt: skip
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
+    except OSError as error:
+        return {"error": f"{' '.join(command)}: {error}"}
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if done.returncode != 0 or not lines:
         tail = "\n".join(done.stderr.strip().splitlines()[-15:])
@@ -165,9 +170,10 @@ def tables(wipe: dict, robosuite: dict | None) -> str:
     for p in parts:
         version = f"impedance-gym {p['impedance_gym']}" if "impedance_gym" in p else f"robosuite {p['robosuite']}"
         r = p["random"]
+        every = ", ".join(f"{x['env_steps_per_s']:,.0f}" for x in p["random_repeats"])
         rows.append(f"| {p['env']} ({version}) | {p['robot']}, {p['control_freq_hz']:g} Hz "
                     f"({p['physics_steps_per_env_step']} x {1e3 * p['physics_dt_s']:g} ms) | {p['mujoco']} | "
-                    f"{r['env_steps_per_s']:,.0f} ({r['env_steps']:,} steps in {r['wall_s']:.1f} s) | "
+                    f"{r['env_steps_per_s']:,.0f} (best of {every}) | "
                     f"{r['env_steps_per_s'] * p['physics_steps_per_env_step']:,.0f} | "
                     f"{r['sim_s_per_wall_s']:.1f} | {r['resets']} |")  # fmt: skip
     if len(parts) == 2:
@@ -196,9 +202,8 @@ def tables(wipe: dict, robosuite: dict | None) -> str:
                     f"{s['episodes'][0]['markers']} (the script does not aim for them) |")  # fmt: skip
     rows.append("")
     for p in parts:
-        before, after = p["load_before"], p["load_after"]
-        rows.append(f"Load average (1, 5, 15 min) around {p['env']}: before {before[0]:.2f} {before[1]:.2f} "
-                    f"{before[2]:.2f}, after {after[0]:.2f} {after[1]:.2f} {after[2]:.2f}.")  # fmt: skip
+        loads = ", ".join(f"{x['load_after'][0]:.2f}" for x in p["random_repeats"])
+        rows.append(f"1-minute load average after each {p['env']} random-action measurement: {loads}.")
     if robosuite and "error" in robosuite:
         rows.append(f"\nrobosuite Wipe not measured: {robosuite['error']}")
     return "\n".join(rows)
@@ -209,16 +214,30 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds of random actions, per env")
     parser.add_argument("--seeds", type=int, default=5, help="scripted-policy episodes per policy (one per seed)")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--repeats", type=int, default=2, help="alternating random-action measurements per env")
     parser.add_argument("--robosuite-python", help="the robosuite venv's python (setup_robosuite_venv.sh)")
     parser.add_argument("--json", type=Path, help="write all measurements to this file")
     args = parser.parse_args()
 
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-    wipe = measure_wipe(args.seconds, args.seeds, args.seed)
+    load_start = os.getloadavg()
+    wipe = measure_wipe(args.seeds, args.seed)
+    wipe["random_repeats"] = []
     robosuite = None
-    if args.robosuite_python:
-        robosuite = measure_robosuite(args.robosuite_python, args.seconds, args.seeds, args.seed, wipe["band"])
-    machine = {"started": started, "cpus": os.cpu_count(), "platform": platform.platform(),
+    for r in range(args.repeats):
+        wipe["random_repeats"].append(random_speed(args.seconds, args.seed))
+        if args.robosuite_python and (robosuite is None or "error" not in robosuite):
+            part = measure_robosuite(args.robosuite_python, args.seconds, args.seeds if r == 0 else 0, args.seed,
+                                     wipe["band"])  # fmt: skip
+            if "error" in part or robosuite is None:
+                robosuite = part | {"random_repeats": []}
+            if "error" not in part:
+                robosuite["random_repeats"].append(part["random"] | {"load_after": part["load_after"]})
+    for part in (wipe, robosuite):
+        if part and "error" not in part:
+            part["random"] = max(part["random_repeats"], key=lambda x: x["env_steps_per_s"])
+    machine = {"started": started, "load_start": load_start, "load_end": os.getloadavg(),
+               "cpus": os.cpu_count(), "platform": platform.platform(),
                "processor": platform.processor() or platform.machine()}  # fmt: skip
     print(f"{started}, {machine['cpus']} CPUs, {machine['platform']}; "
           f"{' '.join(sys.argv[1:]) or '(defaults)'}\n")  # fmt: skip
