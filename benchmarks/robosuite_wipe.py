@@ -34,10 +34,12 @@ The policy (it reads only the observation, the wrist sensor and the known table 
    sweeping along y at ``a_y = 0.15`` between y = -0.25 and 0.25 m, holding x and the starting orientation.
 It does not aim for the dirt markers: ``markers_wiped`` is reported for information only.
 
-Env options: ``hard_reset=False`` (robosuite's default ``True`` rebuilds the model and the ``MjSim`` on every
-reset, which leaves references to the old simulation stale: the force read after a reset did not update),
-no renderer, no camera observations; everything else is robosuite's Wipe default (its table height and
-friction are fixed; the wiping tool's contact is MuJoCo's default soft contact on a rigid table).
+Env options: robosuite's Wipe defaults (its table height and friction are fixed; the wiping tool's contact is
+MuJoCo's default soft contact on a rigid table), with no renderer and no camera observations. That includes
+``hard_reset=True``, which rebuilds the model, the ``MjSim`` and the robot objects on every reset, the first one
+included: a robot, sim or sensor reference taken before ``env.reset()`` is stale afterwards and its force
+reading never changes (``env.robots[0]`` is a new object), so this script takes its references after each
+reset. ``--soft-reset`` sets ``hard_reset=False`` (``sim.reset()`` only; cheaper resets).
 """
 
 from __future__ import annotations
@@ -69,11 +71,11 @@ def mean_or_none(values: list) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def make_env(horizon: int, control_freq: int, seed: int):
+def make_env(horizon: int, control_freq: int, seed: int, hard_reset: bool = True):
     config = load_composite_controller_config(controller="BASIC")  # the Panda's arm: OSC_POSE, kp 150
     return robosuite.make("Wipe", robots="Panda", controller_configs=config, has_renderer=False,
                           has_offscreen_renderer=False, use_camera_obs=False, control_freq=control_freq,
-                          horizon=horizon, hard_reset=False, seed=seed)  # fmt: skip
+                          horizon=horizon, hard_reset=hard_reset, seed=seed)  # fmt: skip
 
 
 def reseed(env, seed: int) -> None:
@@ -132,9 +134,10 @@ def random_speed(env, seconds: float, seed: int) -> dict:
             "sim_s_per_wall_s": steps * env.control_timestep / wall}  # fmt: skip
 
 
-def press_and_sweep(env, forces: ForceReader, seed: int, horizon: int, target: float, tolerance: float) -> dict:
+def press_and_sweep(env, seed: int, horizon: int, target: float, tolerance: float) -> dict:
     reseed(env, seed)
     obs = env.reset()
+    forces = ForceReader(env)  # after the reset: a hard reset replaces the sim and the robot objects
     table_top = float(env.table_offset[2])
     x0 = obs["robot0_eef_pos"].copy()
     q0 = obs["robot0_eef_quat"].copy()
@@ -216,23 +219,24 @@ def main() -> None:
     parser.add_argument("--control-freq", type=int, default=20)
     parser.add_argument("--target", type=float, default=5.0, help="force band centre, N")
     parser.add_argument("--tolerance", type=float, default=1.0, help="force band half-width, N")
+    parser.add_argument("--soft-reset", action="store_true", help="hard_reset=False (default: robosuite's True)")
     args = parser.parse_args()
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
 
     load_before = os.getloadavg()
     t0 = time.perf_counter()
-    env = make_env(args.horizon, args.control_freq, args.seed)
+    env = make_env(args.horizon, args.control_freq, args.seed, not args.soft_reset)
     make_s = time.perf_counter() - t0
     random = random_speed(env, args.seconds, args.seed)
-    episodes = [press_and_sweep(env, ForceReader(env), args.seed + i, args.horizon, args.target, args.tolerance)
+    episodes = [press_and_sweep(env, args.seed + i, args.horizon, args.target, args.tolerance)
                 for i in range(args.seeds)]  # fmt: skip
     result = {
         "env": "robosuite Wipe", "robot": "Panda", "controller": "OSC_POSE (BASIC composite config)",
         "control_freq_hz": args.control_freq, "physics_dt_s": float(env.model_timestep),
         "physics_steps_per_env_step": int(round(env.control_timestep / env.model_timestep)),
         "robosuite": robosuite.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-        "python": platform.python_version(), "make_s": make_s, "load_before": load_before,
-        "load_after": os.getloadavg(), "band": [args.target, args.tolerance],
+        "python": platform.python_version(), "hard_reset": not args.soft_reset, "make_s": make_s,
+        "load_before": load_before, "load_after": os.getloadavg(), "band": [args.target, args.tolerance],
         "random": random, "policy": summary(episodes, args.horizon) if episodes else None,
     }  # fmt: skip
     env.close()
