@@ -168,7 +168,10 @@ def tables(wipe: dict, robosuite: dict | None) -> str:
             "| resets |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     parts = [wipe] + ([robosuite] if robosuite and "error" not in robosuite else [])
     for p in parts:
-        version = f"impedance-gym {p['impedance_gym']}" if "impedance_gym" in p else f"robosuite {p['robosuite']}"
+        if "impedance_gym" in p:
+            version = f"impedance-gym {p['impedance_gym']}"
+        else:
+            version = f"robosuite {p['robosuite']}, hard_reset={p['hard_reset']}"
         r = p["random"]
         every = ", ".join(f"{x['env_steps_per_s']:,.0f}" for x in p["random_repeats"])
         rows.append(f"| {p['env']} ({version}) | {p['robot']}, {p['control_freq_hz']:g} Hz "
