@@ -122,15 +122,19 @@ def random_speed(env, seconds: float, seed: int) -> dict:
     reseed(env, seed)
     env.reset()
     steps = resets = 0
+    reset_s = 0.0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         _, _, done, _ = env.step(rng.uniform(low, high))
         steps += 1
         if done:
+            t_reset = time.perf_counter()
             env.reset()
+            reset_s += time.perf_counter() - t_reset
             resets += 1
     wall = time.perf_counter() - t0
-    return {"env_steps": steps, "wall_s": wall, "resets": resets, "env_steps_per_s": steps / wall,
+    return {"env_steps": steps, "wall_s": wall, "resets": resets, "reset_s": reset_s, "env_steps_per_s": steps / wall,
+            "env_steps_per_s_without_resets": steps / (wall - reset_s),
             "sim_s_per_wall_s": steps * env.control_timestep / wall}  # fmt: skip
 
 

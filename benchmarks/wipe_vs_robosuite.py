@@ -60,17 +60,21 @@ def random_speed(seconds: float, seed: int) -> dict:
         env.step(env.action_space.sample())
     env.reset(seed=seed)
     steps = resets = 0
+    reset_s = 0.0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
         steps += 1
         if terminated or truncated:
+            t_reset = time.perf_counter()
             env.reset()
+            reset_s += time.perf_counter() - t_reset
             resets += 1
     wall = time.perf_counter() - t0
     control_dt = env.unwrapped.frame_skip * env.unwrapped.model.opt.timestep
     env.close()
-    return {"env_steps": steps, "wall_s": wall, "resets": resets, "env_steps_per_s": steps / wall,
+    return {"env_steps": steps, "wall_s": wall, "resets": resets, "reset_s": reset_s, "env_steps_per_s": steps / wall,
+            "env_steps_per_s_without_resets": steps / (wall - reset_s),
             "sim_s_per_wall_s": steps * control_dt / wall, "load_after": os.getloadavg()}  # fmt: skip
 
 
@@ -165,7 +169,8 @@ def steps(value: float | None) -> str:
 
 def tables(wipe: dict, robosuite: dict | None) -> str:
     rows = ["| env | robot, control | MuJoCo | env steps/s (random actions) | physics steps/s | simulated s / wall s "
-            "| resets |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+            "| resets (wall s in them) | env steps/s without the resets |",
+            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     parts = [wipe] + ([robosuite] if robosuite and "error" not in robosuite else [])
     for p in parts:
         if "impedance_gym" in p:
@@ -178,7 +183,8 @@ def tables(wipe: dict, robosuite: dict | None) -> str:
                     f"({p['physics_steps_per_env_step']} x {1e3 * p['physics_dt_s']:g} ms) | {p['mujoco']} | "
                     f"{r['env_steps_per_s']:,.0f} (best of {every}) | "
                     f"{r['env_steps_per_s'] * p['physics_steps_per_env_step']:,.0f} | "
-                    f"{r['sim_s_per_wall_s']:.1f} | {r['resets']} |")  # fmt: skip
+                    f"{r['sim_s_per_wall_s']:.1f} | {r['resets']} ({r['reset_s']:.2f} s) | "
+                    f"{r['env_steps_per_s_without_resets']:,.0f} |")  # fmt: skip
     if len(parts) == 2:
         ratio = wipe["random"]["env_steps_per_s"] / robosuite["random"]["env_steps_per_s"]
         sim_ratio = wipe["random"]["sim_s_per_wall_s"] / robosuite["random"]["sim_s_per_wall_s"]
