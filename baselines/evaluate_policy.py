@@ -49,8 +49,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--env", default=None, help="environment id (default: the model's run_config.json, else "
                                                 "ButtonPress-v0)")
     p.add_argument("--action-mode", default=None, help="default: the model's run_config.json, else goal_delta")
-    p.add_argument("--stiffness-values", default="50,100,200,400,800,1600",
-                   help="comma-separated fixed stiffness values (task units), one block of episodes each")
+    p.add_argument("--param", default="stiffness",
+                   help="the env kwarg the values set (default: stiffness; e.g. friction for DrawerPull-v0, "
+                        "detent_torque for SwitchToggle-v0); the CSV's 'stiffness' column holds its value")
+    p.add_argument("--stiffness-values", "--values", dest="stiffness_values", default="50,100,200,400,800,1600",
+                   help="comma-separated fixed values of --param (task units), one block of episodes each")
     p.add_argument("--episodes", type=int, default=20, help="episodes per policy and stiffness value")
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (held apart from training seeds)")
     p.add_argument("--policies", default=",".join(SCRIPTED), help="scripted policies to include ('' for none)")
@@ -194,13 +197,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     rows = []
     for name, fn, make in candidates:
         for k in values:
-            summary = evaluate_block(env_id, {**base_kwargs, "stiffness": k}, fn, args.episodes, args.seed, make)
+            summary = evaluate_block(env_id, {**base_kwargs, args.param: k}, fn, args.episodes, args.seed, make)
             row = {"policy": name, "stiffness": k, "episodes": args.episodes,
                    **{c: summary[c] for c in COLUMNS[3:]}}
             rows.append(row)
-            print(f"{name} k={k:g}: success {row['success_rate']:.0%}", file=sys.stderr, flush=True)
+            print(f"{name} {args.param}={k:g}: success {row['success_rate']:.0%}", file=sys.stderr, flush=True)
     train_range = run.get("env_kwargs", {}).get("stiffness")
-    print(f"{env_id} ({mode}), {args.episodes} episodes per cell, seeds {args.seed}..{args.seed + args.episodes - 1}"
+    print(f"{env_id} ({mode}), {args.param} per row, {args.episodes} episodes per cell, "
+          f"seeds {args.seed}..{args.seed + args.episodes - 1}"
           + (f", PPO trained on stiffness {train_range}" if train_range else ""))
     print(format_table(rows))
     if args.out:
