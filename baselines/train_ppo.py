@@ -8,6 +8,12 @@ including the ``successes`` array), ``checkpoints/``, ``best_model.zip``, ``fina
 ``run_config.json`` (the resolved configuration), and ``vecnormalize.pkl`` (observation/return statistics) when the
 config's ``normalize`` is set.
 
+Resumable: every ``checkpoint_freq`` env steps (at the first rollout boundary after it) a checkpoint goes to
+``checkpoints/`` (model with its optimiser state, VecNormalize statistics, RNG states, step count) and
+``run.json`` says how far the run got. Started again with the same command, a run that is not finished resumes
+from its last checkpoint; a finished one is left as it is. See ``baselines/README.md`` (Resume) for what is and
+is not restored.
+
     python baselines/train_ppo.py --env ButtonPress-v0 --action-mode goal_delta --stiffness 100 800 \\
         --total-timesteps 1000000 --seed 0 --n-envs 2 --out runs/button_ppo
 """
@@ -15,6 +21,7 @@ config's ``normalize`` is set.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -30,6 +37,10 @@ RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkp
             "torch_threads", "normalize", "vec_env")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
+RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
+LATEST_FILE = "latest.json"  # in checkpoints/: the last complete checkpoint (written last, atomically)
+# resolved-config keys that may change between the sessions of one run (they do not change what is learned)
+RESUME_FREE_KEYS = ("total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "config_file", "command")
 
 
 def config_path(env_id: str, action_mode: str) -> Path:
@@ -53,6 +64,136 @@ def env_kwargs_for(action_mode: str, stiffness: tuple[float, float] | None, extr
     if stiffness is not None:
         kwargs["stiffness"] = (float(stiffness[0]), float(stiffness[1]))
     return kwargs
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Write ``data`` to ``path`` atomically (a reader sees the old or the new file, never half of one)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def read_run(out: str | os.PathLike) -> dict[str, Any] | None:
+    """The run's ``run.json`` (None if there is none or it does not parse)."""
+    try:
+        return json.loads((Path(out) / RUN_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def is_finished(out: str | os.PathLike, total: int | None = None) -> bool:
+    """True when the run in ``out`` finished (and reached ``total`` env steps, if given)."""
+    run = read_run(out)
+    return bool(run) and run.get("status") == "finished" and (
+        total is None or int(run.get("num_timesteps", 0)) >= int(total))
+
+
+def latest_checkpoint(out: str | os.PathLike) -> dict[str, Any] | None:
+    """The last complete resume checkpoint of the run in ``out`` (``checkpoints/latest.json``), or None."""
+    folder = Path(out) / "checkpoints"
+    try:
+        latest = json.loads((folder / LATEST_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    files = [latest.get("model"), latest.get("state")] + ([latest["vecnormalize"]] if latest.get("vecnormalize")
+                                                          else [])
+    if not all(f and (folder / f).is_file() for f in files):
+        return None
+    return latest
+
+
+def rng_state(env=None) -> dict[str, Any]:
+    """The RNG states training draws from, as JSON: Python ``random``, numpy's global RNG (SB3 shuffles
+    minibatches with it), torch's CPU RNG (action sampling) and each env's ``np_random`` (episode starts)."""
+    import random
+
+    import numpy as np
+    import torch
+
+    npstate = np.random.get_state(legacy=False)  # noqa: NPY002 -- SB3 draws from it
+    state = {"python": [random.getstate()[0], list(random.getstate()[1]), random.getstate()[2]],
+             "numpy": {**npstate, "state": {"key": npstate["state"]["key"].tolist(), "pos": npstate["state"]["pos"]}},
+             "torch": torch.get_rng_state().tolist()}
+    if env is not None:
+        gens = env.get_attr("np_random")
+        state["envs"] = [{"bit_generator": type(g.bit_generator).__name__, "state": g.bit_generator.state}
+                         for g in gens]
+    return state
+
+
+def restore_rng_state(state: dict[str, Any], env=None) -> None:
+    """Undo :func:`rng_state`. The envs' generators are set before their next reset, and the seeds SB3 queued
+    for that reset (``PPO(seed=...)`` seeds the VecEnv) are dropped, so the episodes continue the saved stream."""
+    import random
+
+    import numpy as np
+    import torch
+
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+    npstate = dict(state["numpy"])
+    npstate["state"] = {"key": np.array(npstate["state"]["key"], dtype=np.uint32), "pos": npstate["state"]["pos"]}
+    np.random.set_state(npstate)  # noqa: NPY002
+    torch.set_rng_state(torch.tensor(state["torch"], dtype=torch.uint8))
+    if env is not None and state.get("envs"):
+        if len(state["envs"]) != env.num_envs:
+            raise SystemExit(f"the checkpoint has {len(state['envs'])} env RNG states, the run {env.num_envs} envs")
+        for i, saved in enumerate(state["envs"]):
+            bit_generator = getattr(np.random, saved["bit_generator"])()
+            bit_generator.state = saved["state"]
+            env.set_attr("np_random", np.random.Generator(bit_generator), indices=[i])
+        env.unwrapped._reset_seeds()  # SB3 private: the seeds queued for the next reset would restart the stream
+
+
+def _truncate_monitor(file: Path, until: float) -> float | None:
+    """Drop the episodes a Monitor CSV logged after wall-clock time ``until`` (a rolled-back segment); returns
+    the file's ``t_start`` (so the resumed Monitor's times continue it) or None without a usable file."""
+    try:
+        lines = file.read_text().splitlines(keepends=True)
+        t_start = float(json.loads(lines[0][1:])["t_start"])
+        column = lines[1].rstrip("\n").split(",").index("t")
+    except (OSError, ValueError, IndexError, KeyError):
+        return None
+    kept = lines[:2] + [line for line in lines[2:] if float(line.split(",")[column]) <= until - t_start]
+    tmp = file.with_name(f".{file.name}.tmp")
+    tmp.write_text("".join(kept))
+    os.replace(tmp, file)
+    return t_start
+
+
+def resumed_csv_format(filename: str, until_step: int, time_offset: float):
+    """SB3's CSV logger for a resumed run: keeps the rows of ``filename`` up to env step ``until_step`` (the
+    checkpoint; later rows were rolled back) and adds ``time_offset`` seconds to ``time/time_elapsed``."""
+    import csv
+
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    try:
+        old = Path(filename).read_text().splitlines(keepends=True)
+    except OSError:
+        old = []
+
+    class ResumedCSV(CSVOutputFormat):
+        def __init__(self):
+            super().__init__(filename)  # truncates the file
+            if old:
+                header = next(csv.reader([old[0]]))
+                step_col = header.index("time/total_timesteps") if "time/total_timesteps" in header else None
+                self.keys = list(header)
+                self.file.write(old[0])
+                for line in old[1:]:
+                    row = next(csv.reader([line]), [])
+                    value = row[step_col] if step_col is not None and step_col < len(row) else ""
+                    if value == "" or float(value) <= until_step:
+                        self.file.write(line if line.endswith("\n") else line + "\n")
+                self.file.flush()
+
+        def write(self, key_values, key_excluded, step=0):
+            if "time/time_elapsed" in key_values:
+                key_values = {**key_values, "time/time_elapsed": key_values["time/time_elapsed"] + int(time_offset)}
+            super().write(key_values, key_excluded, step)
+
+    return ResumedCSV()
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -99,21 +240,108 @@ def wall_clock_callback():
     return WallClockLimit
 
 
-def main(argv: list[str] | None = None) -> Path:
-    """Train; returns the path of the final model (``<out>/final_model.zip``)."""
+def resume_checkpoint_callback():
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    class ResumeCheckpoint(BaseCallback):
+        """Every ``freq`` env steps, at the start of the next rollout (the policy has just been updated, so
+        nothing collected is lost), saves what a resume needs to ``checkpoints/``: ``ppo_<N>_steps.zip``
+        (``PPO.save``: parameters, optimiser state, ``num_timesteps``), ``ppo_vecnormalize_<N>_steps.pkl``,
+        ``ppo_state_<N>_steps.json`` (RNG states, wall time) and last, atomically, ``latest.json``."""
+
+        def __init__(self, folder: Path, freq: int, on_save, wall_s):
+            super().__init__()
+            self.folder, self.freq, self.on_save, self.wall_s = folder, max(int(freq), 1), on_save, wall_s
+            self.last_saved: int | None = None
+
+        def _on_training_start(self) -> None:
+            self.last_saved = self.model.num_timesteps  # step 0, or the checkpoint this session resumed from
+
+        def _on_rollout_start(self) -> None:
+            steps = self.model.num_timesteps
+            if steps // self.freq > (self.last_saved or 0) // self.freq:
+                self.save()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def save(self) -> dict:
+            steps = int(self.model.num_timesteps)
+            self.folder.mkdir(parents=True, exist_ok=True)
+            name = f"ppo_{steps}_steps"
+            tmp = self.folder / f".tmp_{name}.zip"
+            self.model.save(tmp)
+            os.replace(tmp, self.folder / f"{name}.zip")
+            latest = {"step": steps, "model": f"{name}.zip", "vecnormalize": None,
+                      "state": f"ppo_state_{steps}_steps.json"}
+            venv = self.model.get_vec_normalize_env()
+            if isinstance(venv, VecNormalize):
+                stats = f"ppo_vecnormalize_{steps}_steps.pkl"
+                venv.save(str(self.folder / f".tmp_{stats}"))
+                os.replace(self.folder / f".tmp_{stats}", self.folder / stats)
+                latest["vecnormalize"] = stats
+            _write_json(self.folder / latest["state"], {
+                "num_timesteps": steps, "wall_s": self.wall_s(), "time": time.time(),
+                "rng": rng_state(self.model.get_env())})
+            _write_json(self.folder / LATEST_FILE, latest)
+            self.last_saved = steps
+            self.on_save(latest)
+            return latest
+
+    return ResumeCheckpoint
+
+
+def _restore_eval_history(callback, file: Path, until_step: int) -> None:
+    """Give a resumed ``EvalCallback`` the evaluations up to ``until_step`` (so ``evaluations.npz`` keeps the
+    whole curve, and ``best_model.zip`` is only replaced by a better one) and its place in the schedule."""
+    import numpy as np
+
+    if file.is_file():
+        with np.load(file) as data:
+            keep = data["timesteps"] <= until_step
+            callback.evaluations_timesteps = data["timesteps"][keep].tolist()
+            callback.evaluations_results = data["results"][keep].tolist()
+            callback.evaluations_length = data["ep_lengths"][keep].tolist()
+            if "successes" in data.files:
+                callback.evaluations_successes = data["successes"][keep].tolist()
+        if callback.evaluations_results:
+            means = [float(np.mean(r)) for r in callback.evaluations_results]
+            callback.best_mean_reward, callback.last_mean_reward = max(means), means[-1]
+
+
+@contextlib.contextmanager
+def _exclusive(out: Path):
+    """Hold ``<out>/.lock`` for the ``with``: one process per run folder (a second matrix driver, a second
+    terminal get a clear error instead of two trainings writing the same checkpoints)."""
+    import fcntl
+
+    with open(out / ".lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise SystemExit(f"{out}: another process is training this run") from None
+        yield
+
+
+def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
+    """Train (or resume, or leave a finished run alone); returns the path of ``<out>/final_model.zip``.
+
+    ``callbacks``: extra SB3 callbacks (the tests stop a run with one)."""
     args = parse_args(argv)
     import gymnasium
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger, make_output_format
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     import impedance_gym  # noqa: F401  (registers the ids)
 
     WallClockLimit = wall_clock_callback()
+    ResumeCheckpoint = resume_checkpoint_callback()
     config = load_config(args.env, args.action_mode, args.config)
     if args.override:
         config.update(json.loads(args.override))
@@ -133,74 +361,175 @@ def main(argv: list[str] | None = None) -> Path:
         raise SystemExit(f"vec_env must be one of {VEC_ENVS}, got {vec_kind!r}")
 
     out = Path(args.out)
-    (out / "monitor").mkdir(parents=True, exist_ok=True)
-    (out / "eval").mkdir(parents=True, exist_ok=True)
+    final = out / "final_model.zip"
     resolved = {"env": args.env, "action_mode": args.action_mode, "env_kwargs": env_kwargs, "seed": args.seed,
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
                 "checkpoint_freq": ckpt_freq, "normalize": run.get("normalize"), "vec_env": vec_kind,
                 "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
-                "command": ["python", *sys.argv]}
-    (out / "run_config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
+                "command": ["python", "baselines/train_ppo.py", *(sys.argv[1:] if argv is None else argv)]}
+    resolved = json.loads(json.dumps(resolved, default=str))  # as it reads back from run_config.json
+    out.mkdir(parents=True, exist_ok=True)
+    with _exclusive(out):
+        previous = read_run(out)
+        if previous and previous.get("status") == "finished" and int(previous.get("num_timesteps", 0)) >= total:
+            print(f"{out}: already finished ({previous['num_timesteps']} env steps); nothing to do", flush=True)
+            return final
+        latest = latest_checkpoint(out)
+        if latest is not None:
+            try:
+                old_config = json.loads((out / "run_config.json").read_text())
+            except (OSError, ValueError):
+                old_config = {}
+            differ = _same_training(old_config, resolved)
+            if differ:
+                raise SystemExit(f"{out}: the checkpoint was trained with another configuration ({', '.join(differ)} "
+                                 "differ); delete the folder or use another --out to start a new run")
+        ckpt_dir = out / "checkpoints"
+        state = json.loads((ckpt_dir / latest["state"]).read_text()) if latest else None
+        (out / "monitor").mkdir(parents=True, exist_ok=True)
+        (out / "eval").mkdir(parents=True, exist_ok=True)
+        (out / "run_config.json").write_text(json.dumps(resolved, indent=2) + "\n")
 
-    vec_cls = SubprocVecEnv if n_envs > 1 and vec_kind == "subproc" else DummyVecEnv
-    # make_vec_env wraps each env in Monitor (writing <out>/monitor/<rank>.monitor.csv with is_success)
-    # "module:id" so that forkserver/spawn workers import impedance_gym (and register the ids) themselves
-    env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
-    env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
-                       monitor_dir=str(out / "monitor"), monitor_kwargs={"info_keywords": ("is_success",)})
-    eval_env = DummyVecEnv([lambda: Monitor(gymnasium.make(args.env, **env_kwargs),
-                                            info_keywords=("is_success",))])
-    eval_env.seed(args.seed + 10_000)  # held apart from the training seeds
-    normalize = run.get("normalize") or {}
-    if normalize:
-        # running mean/std of the observations (and the discounted return): the raw observation mixes metres,
-        # radians and newtons over four orders of magnitude. EvalCallback syncs the eval env's statistics.
-        norm = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
-                **(normalize if isinstance(normalize, dict) else {})}
-        env = VecNormalize(env, gamma=ppo_kwargs.get("gamma", 0.99), **norm)
-        eval_env = VecNormalize(eval_env, training=False, norm_obs=norm["norm_obs"], norm_reward=False,
-                                clip_obs=norm["clip_obs"])
+        t_starts: list[float | None] = [None] * n_envs
+        if state is not None:  # drop the episodes logged after the checkpoint (rolled back) and continue the clocks
+            t_starts = [_truncate_monitor(out / "monitor" / f"{rank}.monitor.csv", state["time"])
+                        for rank in range(n_envs)]
+        vec_cls = SubprocVecEnv if n_envs > 1 and vec_kind == "subproc" else DummyVecEnv
+        # make_vec_env wraps each env in Monitor (writing <out>/monitor/<rank>.monitor.csv with is_success)
+        # "module:id" so that forkserver/spawn workers import impedance_gym (and register the ids) themselves
+        env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
+        env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
+                           monitor_dir=str(out / "monitor"),
+                           monitor_kwargs={"info_keywords": ("is_success",), "override_existing": state is None})
+        for rank, t_start in enumerate(t_starts):
+            if t_start is not None:
+                env.set_attr("t_start", t_start, indices=[rank])
+        eval_env = DummyVecEnv([lambda: Monitor(gymnasium.make(args.env, **env_kwargs),
+                                                info_keywords=("is_success",))])
+        eval_env.seed(args.seed + 10_000)  # held apart from the training seeds
+        normalize = run.get("normalize") or {}
+        if normalize:
+            # running mean/std of the observations (and the discounted return): the raw observation mixes metres,
+            # radians and newtons over four orders of magnitude. EvalCallback syncs the eval env's statistics.
+            norm = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
+                    **(normalize if isinstance(normalize, dict) else {})}
+            if latest is not None and latest.get("vecnormalize"):
+                env = VecNormalize.load(str(ckpt_dir / latest["vecnormalize"]), env)
+                env.training = True
+            else:
+                env = VecNormalize(env, gamma=ppo_kwargs.get("gamma", 0.99), **norm)
+            eval_env = VecNormalize(eval_env, training=False, norm_obs=norm["norm_obs"], norm_reward=False,
+                                    clip_obs=norm["clip_obs"])
 
-    formats = ["stdout", "csv"] if args.verbose else ["csv"]
-    try:
-        import tensorboard  # noqa: F401
+        formats = [HumanOutputFormat(sys.stdout)] if args.verbose else []
+        if state is not None:
+            formats.append(resumed_csv_format(str(out / "progress.csv"), latest["step"], state["wall_s"]))
+        else:
+            formats.append(make_output_format("csv", str(out)))
+        try:
+            import tensorboard  # noqa: F401
 
-        formats.append("tensorboard")
-    except ImportError:
-        pass
-    logger = configure(str(out), formats)
+            formats.append(make_output_format("tensorboard", str(out)))
+        except ImportError:
+            pass
+        logger = Logger(str(out), formats)
 
-    model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
-    model.set_logger(logger)
-    callbacks = CallbackList([
-        WallClockLimit(args.max_wall_time),
-        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
-                     log_path=str(out / "eval"), best_model_save_path=str(out), deterministic=True, verbose=0),
-        CheckpointCallback(save_freq=max(ckpt_freq // n_envs, 1), save_path=str(out / "checkpoints"),
-                           name_prefix="ppo", save_vecnormalize=True),
-    ])
-    def stop(signum, frame):  # SIGTERM (kill, a batch scheduler) saves like the wall-time limit does
-        raise KeyboardInterrupt(f"signal {signum}")
+        if latest is not None:
+            model = PPO.load(ckpt_dir / latest["model"], env=env, device="cpu")  # parameters + optimiser state
+            model.verbose = args.verbose
+            restore_rng_state(state["rng"], model.get_env())  # after load: PPO.load re-seeds every RNG
+        else:
+            model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
+        model.set_logger(logger)
+        start_step = int(model.num_timesteps)
+        wall_offset = float(state["wall_s"]) if state else 0.0
+        start = time.perf_counter()
+        record = previous if (previous and latest is not None) else {}
+        sessions = list(record.get("sessions", []))
+        session = {"started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "start_step": start_step,
+                   "resumed_from": f"checkpoints/{latest['model']}" if latest else None}
+        sessions.append(session)
+        status = {"env": args.env, "action_mode": args.action_mode, "seed": args.seed, "total_timesteps": total,
+                  "status": "running", "num_timesteps": start_step, "resumed": any(s["resumed_from"] for s in sessions),
+                  "last_checkpoint": f"checkpoints/{latest['model']}" if latest else None, "sessions": sessions,
+                  "wall_s": wall_offset, "wall_s_all_sessions": float(record.get("wall_s_all_sessions", 0.0))}
+        all_before = status["wall_s_all_sessions"]
 
-    signal.signal(signal.SIGTERM, stop)
-    start = time.perf_counter()
-    try:
-        model.learn(total_timesteps=total, callback=callbacks, progress_bar=False)
-    finally:
-        elapsed = time.perf_counter() - start
-        final = out / "final_model.zip"
-        model.save(final)
-        if isinstance(env, VecNormalize):
-            env.save(str(out / VECNORMALIZE_FILE))
-        (out / "timing.json").write_text(json.dumps(
-            {"timesteps": int(model.num_timesteps), "wall_s": elapsed,
-             "steps_per_s": model.num_timesteps / max(elapsed, 1e-9)}, indent=2) + "\n")
-        env.close()
-        eval_env.close()
-    return final
+        def wall_s() -> float:  # training wall time along the kept history (the rolled-back part not counted)
+            return wall_offset + time.perf_counter() - start
+
+        def write_status(**changes) -> None:
+            status.update(changes)
+            status["wall_s_all_sessions"] = all_before + time.perf_counter() - start
+            _write_json(out / RUN_FILE, status)
+
+        write_status()
+        if start_step:
+            print(f"resuming {out} from checkpoints/{latest['model']} ({start_step} of {total} env steps)", flush=True)
+        checkpoint = ResumeCheckpoint(ckpt_dir, ckpt_freq, lambda saved: write_status(
+            num_timesteps=saved["step"], last_checkpoint=f"checkpoints/{saved['model']}", wall_s=wall_s()), wall_s)
+        evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
+                                  log_path=str(out / "eval"), best_model_save_path=str(out), deterministic=True,
+                                  verbose=0)
+        if start_step:
+            _restore_eval_history(evaluation, out / "eval" / "evaluations.npz", start_step)
+            evaluation.n_calls = start_step // n_envs  # the evaluation schedule counts vector steps since step 0
+        extra = list(callbacks or [])
+        callback_list = CallbackList([WallClockLimit(args.max_wall_time), evaluation, checkpoint, *extra])
+
+        def stop(signum, frame):  # SIGTERM (kill, a batch scheduler) saves like the wall-time limit does
+            raise KeyboardInterrupt(f"signal {signum}")
+
+        try:
+            previous_handler = signal.signal(signal.SIGTERM, stop)
+        except ValueError:  # not the main thread: no handler (the caller stops it)
+            previous_handler = None
+        outcome = "stopped"
+        try:
+            if start_step < total:
+                model.learn(total_timesteps=total - start_step, callback=callback_list, progress_bar=False,
+                            reset_num_timesteps=False)
+            outcome = "finished" if model.num_timesteps >= total else "stopped"
+            if outcome == "finished" and checkpoint.last_saved != model.num_timesteps:
+                checkpoint.save()  # the end is a rollout boundary: a later, larger --total-timesteps resumes here
+        except BaseException:
+            outcome = "stopped"
+            raise
+        finally:
+            if previous_handler is not None:
+                signal.signal(signal.SIGTERM, previous_handler)
+            elapsed = time.perf_counter() - start
+            model.save(final)
+            if isinstance(env, VecNormalize):
+                env.save(str(out / VECNORMALIZE_FILE))
+            (out / "timing.json").write_text(json.dumps(
+                {"timesteps": int(model.num_timesteps), "wall_s": wall_s(),
+                 "steps_per_s": (model.num_timesteps - start_step) / max(elapsed, 1e-9),
+                 "wall_s_all_sessions": all_before + elapsed}, indent=2) + "\n")
+            session.update(end_step=int(model.num_timesteps), status=outcome, wall_s=elapsed)
+            # a stopped run resumes from its last checkpoint: num_timesteps says where the next session starts
+            resume_at = int(model.num_timesteps) if outcome == "finished" else (checkpoint.last_saved or 0)
+            write_status(status=outcome, num_timesteps=resume_at, wall_s=wall_s() if outcome == "finished" else
+                         status["wall_s"], steps_reached=int(model.num_timesteps))
+            env.close()
+            eval_env.close()
+        return final
+
+
+def _same_training(old: dict, new: dict) -> list[str]:
+    """The keys of two resolved configs that differ in something that changes what is learned."""
+    keys = (set(old) | set(new)) - set(RESUME_FREE_KEYS)
+    return sorted(k for k in keys if old.get(k) != new.get(k))
+
+
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt as exc:
+        print(f"stopped ({exc or 'interrupted'}); run the same command again to resume from the last checkpoint",
+              file=sys.stderr)
+        sys.exit(130)
