@@ -1,0 +1,308 @@
+"""The PPO run matrix (tasks x action modes x seeds of ``matrix.json``) as one command, on a local process pool
+or on a Ray cluster; finished runs are skipped, unfinished ones resume from their last checkpoint.
+
+Each run is ``train_ppo.py`` in a fresh process of its own (a pool worker that serves one run, or a Ray task
+with ``max_calls=1`` and ``num_cpus`` CPUs), one torch thread, the budget and hyperparameters from
+``configs/<ENV>_<MODE>.json``, output in ``<runs-dir>/<ENV>_<MODE>_s<SEED>`` and its log in
+``<runs-dir>/<ENV>_<MODE>_s<SEED>.log``. The same seed gives the same run on either backend.
+
+    python baselines/run_matrix.py --backend local --jobs 2
+    python baselines/run_matrix.py --envs ButtonPress-v0 --modes goal_delta --seeds 0,1,2,3,4 \\
+        --backend ray --ray-address 10.0.0.5:6379
+
+With Ray, the runs directory must be on a filesystem that every node sees (it holds the checkpoints a resumed
+run starts from), and every node needs this checkout and the ``[rl]`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+BASELINES = Path(__file__).resolve().parent
+MATRIX_FILE = BASELINES / "matrix.json"
+STATUS_FILE = "matrix_status.json"  # in --runs-dir: the status of every run of the last matrix command
+STOP_GRACE_S = 30.0  # a stopped matrix gives its runs this long to save before they are killed
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--matrix", default=str(MATRIX_FILE), help="matrix file (default: baselines/matrix.json)")
+    p.add_argument("--envs", default=None, help="comma-separated env ids (default: every task of the matrix)")
+    p.add_argument("--modes", default=None, help="comma-separated action modes (default: the matrix's)")
+    p.add_argument("--seeds", default=None, help="comma-separated seeds (default: the matrix's)")
+    p.add_argument("--steps-scale", type=float, default=1.0,
+                   help="multiply every run's total_timesteps by this (e.g. 0.1 for a trial matrix)")
+    p.add_argument("--runs-dir", default="baselines/runs", help="where the run folders go (default: baselines/runs)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local process pool (default) or Ray (pip install 'impedance-gym[ray]')")
+    p.add_argument("--ray-address", default=None,
+                   help="connect to this Ray cluster (HOST:PORT or auto); default: start a private one on loopback")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="runs at a time (local default: CPU count / --cpus-per-run; Ray default: as many as the "
+                        "cluster's CPUs allow)")
+    p.add_argument("--cpus-per-run", type=int, default=None,
+                   help="CPUs each run needs (Ray's num_cpus; default: 1 for vec_env dummy, else n_envs)")
+    p.add_argument("--max-wall-time", type=float, default=None,
+                   help="seconds per session of a run (default: the matrix's max_wall_time); a run stopped by it "
+                        "resumes next time")
+    # passed on to every train_ppo.py run (default: the config files' values)
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--eval-freq", type=int, default=None)
+    p.add_argument("--n-eval-episodes", type=int, default=None)
+    p.add_argument("--checkpoint-freq", type=int, default=None)
+    p.add_argument("--override", default=None, help="JSON object merged into every run's config")
+    p.add_argument("--verbose", type=int, default=1, help="train_ppo.py --verbose (its log goes to the .log file)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and what would happen to each; train none")
+    args = p.parse_args(argv)
+    if args.ray_address and args.backend != "ray":
+        p.error("--ray-address needs --backend ray")
+    if args.steps_scale <= 0 or (args.jobs is not None and args.jobs < 1):
+        p.error("--steps-scale must be > 0 and --jobs >= 1")
+    return args
+
+
+def _split(text: str | None, default: list, cast=str) -> list:
+    return default if text is None else [cast(v.strip()) for v in text.split(",") if v.strip()]
+
+
+def load_matrix(path: str | os.PathLike = MATRIX_FILE) -> dict[str, Any]:
+    matrix = json.loads(Path(path).read_text())
+    matrix.pop("_comment", None)
+    for key in ("tasks", "modes", "seeds"):
+        if key not in matrix:
+            raise SystemExit(f"{path}: no {key!r}")
+    return matrix
+
+
+def plan(args: argparse.Namespace, matrix: dict[str, Any]) -> list[dict[str, Any]]:
+    """The runs of the matrix the arguments select, each with its ``train_ppo.py`` argument list."""
+    sys.path.insert(0, str(BASELINES))
+    import train_ppo
+
+    envs = _split(args.envs, list(matrix["tasks"]))
+    unknown = [e for e in envs if e not in matrix["tasks"]]
+    if unknown:
+        raise SystemExit(f"not in the matrix: {unknown} (tasks: {list(matrix['tasks'])}; add one to {args.matrix})")
+    modes = _split(args.modes, list(matrix["modes"]))
+    bad = [m for m in modes if m not in train_ppo.ACTION_MODES]
+    if bad:
+        raise SystemExit(f"unknown action modes {bad}; choose from {train_ppo.ACTION_MODES}")
+    seeds = _split(args.seeds, list(matrix["seeds"]), int)
+    wall = args.max_wall_time if args.max_wall_time is not None else matrix.get("max_wall_time")
+    runs_dir = Path(args.runs_dir)
+    runs = []
+    for env in envs:
+        low, high = matrix["tasks"][env]["stiffness"]
+        for mode in modes:
+            config = train_ppo.load_config(env, mode)
+            if args.override:
+                config.update(json.loads(args.override))
+            total = max(1, round(int(config.get("total_timesteps", 100_000)) * args.steps_scale))
+            n_envs = int(args.n_envs or config.get("n_envs", 1))
+            cpus = args.cpus_per_run or (1 if config.get("vec_env", "subproc") == "dummy" or n_envs == 1 else n_envs)
+            for seed in seeds:
+                name = f"{env}_{mode}_s{seed}"
+                out = runs_dir / name
+                argv = ["--env", env, "--action-mode", mode, "--stiffness", f"{low:g}", f"{high:g}",
+                        "--total-timesteps", str(total), "--seed", str(seed), "--out", str(out),
+                        "--verbose", str(args.verbose)]
+                for flag, value in (("--max-wall-time", wall), ("--n-envs", args.n_envs),
+                                    ("--eval-freq", args.eval_freq), ("--n-eval-episodes", args.n_eval_episodes),
+                                    ("--checkpoint-freq", args.checkpoint_freq), ("--override", args.override)):
+                    if value is not None:
+                        argv += [flag, str(value)]
+                runs.append({"name": name, "env": env, "mode": mode, "seed": seed, "total": total, "cpus": cpus,
+                             "out": str(out), "log": str(runs_dir / f"{name}.log"), "argv": argv,
+                             "baselines": str(BASELINES), "cwd": os.getcwd()})
+    return runs
+
+
+def train_run(spec: dict[str, Any]) -> dict[str, Any]:
+    """One run in this (fresh) process: ``train_ppo.main(spec['argv'])`` with its output in the run's log file;
+    returns the run's status. Runs in a local pool worker and in a Ray task alike."""
+    import traceback
+
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    os.chdir(spec["cwd"])  # the run's relative paths mean what they meant to the matrix command
+    Path(spec["log"]).parent.mkdir(parents=True, exist_ok=True)
+    log = open(spec["log"], "a", buffering=1)
+    os.dup2(log.fileno(), 1)
+    os.dup2(log.fileno(), 2)
+    sys.stdout = sys.stderr = log
+    print(f"== {spec['name']}: start {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime())} UTC, pid {os.getpid()}")
+    if spec["baselines"] not in sys.path:
+        sys.path.insert(0, spec["baselines"])
+    import torch
+
+    torch.set_num_threads(1)
+    import train_ppo
+
+    error = None
+    start = time.perf_counter()
+    try:
+        train_ppo.main(spec["argv"])
+    except KeyboardInterrupt as exc:  # SIGTERM / SIGINT / ray.cancel: train_ppo saved what it had
+        error = f"stopped ({exc or 'interrupted'})"
+    except SystemExit as exc:
+        error = f"SystemExit: {exc}"
+    except Exception as exc:  # noqa: BLE001 -- reported in the matrix's table, the traceback in the log
+        traceback.print_exc()
+        error = f"{type(exc).__name__}: {exc}"
+    run = train_ppo.read_run(spec["out"]) or {}
+    node = None
+    if "ray" in sys.modules:
+        import ray
+
+        if ray.is_initialized():
+            node = ray.get_runtime_context().get_node_id()
+    print(f"== {spec['name']}: end, {run.get('status')}, {run.get('num_timesteps')} env steps"
+          + (f", {error}" if error else ""))
+    status = run.get("status") or "failed"
+    if error and not error.startswith("stopped"):
+        status = "failed"
+    return {"name": spec["name"], "status": status, "num_timesteps": run.get("num_timesteps", 0),
+            "total_timesteps": spec["total"],
+            "resumed": bool(run.get("resumed")), "wall_s": time.perf_counter() - start, "error": error,
+            "pid": os.getpid(), "node": node}
+
+
+def _stop_signal(signum, frame):  # SIGTERM to the matrix: stop like Ctrl-C (the runs save their state)
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def run_local(todo: list[dict], jobs: int, report) -> None:
+    """A spawn process pool; each worker process serves one run (``max_tasks_per_child=1``)."""
+    import concurrent.futures as cf
+    import multiprocessing
+
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                                  max_tasks_per_child=1)
+    futures = {pool.submit(train_run, spec): spec for spec in todo}
+    try:
+        for fut in cf.as_completed(futures):
+            try:
+                report(fut.result())
+            except Exception as exc:  # noqa: BLE001 -- a worker that died (OOM kill, segfault)
+                report({"name": futures[fut]["name"], "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
+    except BaseException:
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        for process in processes:  # SIGTERM: train_ppo saves the model and run.json, then exits
+            if process.is_alive():
+                os.kill(process.pid, signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def run_ray(todo: list[dict], jobs: int | None, address: str | None, report) -> None:
+    """One Ray task per run (``num_cpus`` = the run's CPUs, ``max_calls=1``: a fresh worker process each), on the
+    cluster at ``address`` or on a private Ray instance bound to loopback (the sweep's ``ray_session``)."""
+    import ray
+
+    from impedance_gym.evaluation.episodes import InvalidConfigError
+    from impedance_gym.evaluation.sweep.executors import ray_session
+
+    private_cpus = None if address else (jobs or max(1, (os.cpu_count() or 1))) * max(s["cpus"] for s in todo)
+    try:
+        with ray_session(private_cpus, address):
+            _submit_ray(ray, todo, jobs, report)
+    except InvalidConfigError as exc:  # a --ray-address where no cluster answers: exit 2 within ~20 s
+        print(f"run_matrix.py: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _submit_ray(ray, todo: list[dict], jobs: int | None, report) -> None:
+    if __name__ != "__main__":  # imported (tests): the workers cannot import this file, ship it by value
+        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    remote = ray.remote(max_calls=1, max_retries=1)(train_run)  # a lost node: run again, resuming
+    queue = list(reversed(todo))
+    inflight: dict[Any, dict] = {}
+    limit = jobs or len(todo)
+    try:
+        while queue or inflight:
+            while queue and len(inflight) < limit:
+                spec = queue.pop()
+                inflight[remote.options(num_cpus=spec["cpus"], name=spec["name"]).remote(spec)] = spec
+            done, _ = ray.wait(list(inflight), num_returns=1)
+            for ref in done:
+                spec = inflight.pop(ref)
+                try:
+                    report(ray.get(ref))
+                except Exception as exc:  # noqa: BLE001 -- a worker crash, an OOM kill
+                    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                    report({"name": spec["name"], "status": "failed", "error": f"{type(exc).__name__}: {first}"})
+    except BaseException:
+        for ref in inflight:  # KeyboardInterrupt in each task: train_ppo saves, then the worker exits
+            ray.cancel(ref)
+        ray.wait(list(inflight), num_returns=len(inflight), timeout=STOP_GRACE_S)
+        for ref in inflight:
+            ray.cancel(ref, force=True)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run (or resume) every selected run that is not finished; returns 0 when all are finished."""
+    args = parse_args(argv)
+    sys.path.insert(0, str(BASELINES))
+    import train_ppo
+
+    runs = plan(args, load_matrix(args.matrix))
+    todo, results = [], {}
+    for spec in runs:
+        if train_ppo.is_finished(spec["out"], spec["total"]):
+            print(f"skip {spec['name']} (finished)", flush=True)
+            results[spec["name"]] = {"name": spec["name"], "status": "skipped (finished)",
+                                     "num_timesteps": train_ppo.read_run(spec["out"])["num_timesteps"]}
+            continue
+        latest = train_ppo.latest_checkpoint(spec["out"])
+        what = f"resume from {latest['step']} env steps" if latest else "start"
+        print(f"{'would ' if args.dry_run else ''}{what}: {spec['name']} ({spec['total']} env steps, "
+              f"{spec['cpus']} CPU)", flush=True)
+        todo.append(spec)
+    if args.dry_run or not todo:
+        return 0
+
+    def report(result: dict) -> None:
+        results[result["name"]] = result
+        extra = f" ({result['error']})" if result.get("error") else ""
+        print(f"{result['status']} {result['name']}: {result.get('num_timesteps', 0)} env steps"
+              f"{', resumed' if result.get('resumed') else ''}{extra}", flush=True)
+
+    previous = signal.signal(signal.SIGTERM, _stop_signal)
+    start = time.perf_counter()
+    try:
+        if args.backend == "local":
+            jobs = args.jobs or max(1, (os.cpu_count() or 1) // max(s["cpus"] for s in todo))
+            run_local(todo, min(jobs, len(todo)), report)
+        else:
+            run_ray(todo, args.jobs, args.ray_address, report)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        Path(args.runs_dir).mkdir(parents=True, exist_ok=True)
+        status = {"backend": args.backend, "wall_s": time.perf_counter() - start,
+                  "runs": [results.get(s["name"], {"name": s["name"], "status": "not run"}) for s in runs]}
+        train_ppo._write_json(Path(args.runs_dir) / STATUS_FILE, status)
+    unfinished = [s["name"] for s in runs if not train_ppo.is_finished(s["out"], s["total"])]
+    if unfinished:
+        print(f"{len(unfinished)} of {len(runs)} runs not finished: {unfinished}; run the same command again to "
+              "resume them", flush=True)
+        return 1
+    print(f"all {len(runs)} runs finished ({time.perf_counter() - start:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
