@@ -159,9 +159,13 @@ def _connect(ray, address: str) -> None:
         except BaseException as exc:  # noqa: BLE001 -- reported below; ray raises SystemExit on some failures
             outcome["error"] = exc
 
-    thread = threading.Thread(target=init, name="impedance-gym-ray-connect", daemon=True)
-    thread.start()
-    thread.join(RAY_CONNECT_TIMEOUT_S)
+    # a cluster on loopback (127.0.0.1:PORT): Ray would connect to the host's network address instead, where a
+    # cluster bound to loopback does not listen
+    loopback = where is not None and where[0] in _LOOPBACK
+    with _loopback_only() if loopback else contextlib.nullcontext():
+        thread = threading.Thread(target=init, name="impedance-gym-ray-connect", daemon=True)
+        thread.start()
+        thread.join(RAY_CONNECT_TIMEOUT_S)
     if thread.is_alive():  # still retrying: leave the daemon thread, it dies with the process
         raise InvalidConfigError(f"--ray-address {address}: could not connect to a Ray cluster within "
                                  f"{RAY_CONNECT_TIMEOUT_S:g} s")  # fmt: skip
@@ -172,8 +176,10 @@ def _connect(ray, address: str) -> None:
                                  f"({type(error).__name__}: {first})") from None  # fmt: skip
 
 
-def _start_private(ray, workers: int) -> None:
-    """A Ray instance for this sweep only, every service bound to loopback; says which ports are not."""
+@contextlib.contextmanager
+def _loopback_only():
+    """For the ``with``: Ray keeps a node address of 127.0.0.1 as it is (it turns it into the host's network
+    address otherwise), in this process and in the processes it starts meanwhile; restored afterwards."""
     saved_env = os.environ.get(_RAY_LOCAL_ONLY_ENV)
     os.environ[_RAY_LOCAL_ONLY_ENV] = "0"  # the processes ray.init starts resolve their address to loopback
     try:
@@ -184,8 +190,7 @@ def _start_private(ray, workers: int) -> None:
     if ray_constants is not None:
         ray_constants.ENABLE_RAY_CLUSTER = False
     try:
-        ray.init(num_cpus=workers, include_dashboard=False, dashboard_host="127.0.0.1",
-                 _node_ip_address="127.0.0.1", log_to_driver=False)  # fmt: skip
+        yield
     finally:
         if ray_constants is not None:
             ray_constants.ENABLE_RAY_CLUSTER = saved_flag
@@ -193,6 +198,13 @@ def _start_private(ray, workers: int) -> None:
             os.environ.pop(_RAY_LOCAL_ONLY_ENV, None)
         else:
             os.environ[_RAY_LOCAL_ONLY_ENV] = saved_env
+
+
+def _start_private(ray, workers: int) -> None:
+    """A Ray instance for this sweep only, every service bound to loopback; says which ports are not."""
+    with _loopback_only():
+        ray.init(num_cpus=workers, include_dashboard=False, dashboard_host="127.0.0.1",
+                 _node_ip_address="127.0.0.1", log_to_driver=False)  # fmt: skip
     exposed = exposed_listeners()
     if exposed:
         warn("the private Ray instance listens beyond loopback on " + ", ".join(exposed) + "; firewall these "
