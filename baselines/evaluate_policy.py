@@ -172,6 +172,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     if args.model:
         from stable_baselines3 import PPO
 
+        print(f"loading {args.model}. {TRUST_WARNING}", file=sys.stderr)  # said where the files are loaded
         stats_file = vecnormalize_file(args.model, args.vecnormalize)
         if stats_file is not None:
             print(f"observation statistics: {stats_file}", file=sys.stderr)
