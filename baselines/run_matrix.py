@@ -305,4 +305,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt as exc:
+        print(f"stopped ({exc or 'interrupted'}); the runs saved their state: run the same command again to resume",
+              file=sys.stderr)
+        sys.exit(130)

@@ -217,9 +217,11 @@ def main(argv: list[str] | None = None) -> str:
     import pandas as pd
 
     root, out = Path(args.runs), Path(args.out)
-    # finished runs only (train_ppo.py writes final_model.zip and timing.json last)
+    # finished runs only: run.json says so (older runs without one: train_ppo.py wrote timing.json last)
     dirs = sorted(d for d in root.glob(args.glob) if (d / "run_config.json").is_file()
-                  and (d / "eval" / "evaluations.npz").is_file() and (d / "timing.json").is_file())
+                  and (d / "eval" / "evaluations.npz").is_file() and (d / "timing.json").is_file()
+                  and (not (d / "run.json").is_file() or json.loads((d / "run.json").read_text()).get("status")
+                       == "finished"))
     if not dirs:
         raise SystemExit(f"no finished runs under {root}/{args.glob}")
     runs = [load_run(d, args.threshold) for d in dirs]

@@ -74,11 +74,21 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def read_run(out: str | os.PathLike) -> dict[str, Any] | None:
-    """The run's ``run.json`` (None if there is none or it does not parse)."""
+    """The run's ``run.json`` (None if there is none or it does not parse). A folder that an older
+    ``train_ppo.py`` wrote (``run_config.json`` and ``timing.json``, no ``run.json``) reads as finished at its
+    ``timing.json`` steps, marked ``legacy``: it has nothing to resume from."""
+    out = Path(out)
     try:
-        return json.loads((Path(out) / RUN_FILE).read_text())
+        return json.loads((out / RUN_FILE).read_text())
+    except (OSError, ValueError):
+        pass
+    try:
+        timing = json.loads((out / "timing.json").read_text())
     except (OSError, ValueError):
         return None
+    if (out / "run_config.json").is_file() and (out / "final_model.zip").is_file():
+        return {"status": "finished", "num_timesteps": int(timing.get("timesteps", 0)), "legacy": True}
+    return None
 
 
 def is_finished(out: str | os.PathLike, total: int | None = None) -> bool:
@@ -376,6 +386,9 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if previous and previous.get("status") == "finished" and int(previous.get("num_timesteps", 0)) >= total:
             print(f"{out}: already finished ({previous['num_timesteps']} env steps); nothing to do", flush=True)
             return final
+        if previous and previous.get("legacy"):  # never overwrite results that cannot be resumed
+            raise SystemExit(f"{out} holds a run of {previous['num_timesteps']} env steps from an older train_ppo.py "
+                             "(no run.json, nothing to resume from); delete or move it, or use another --out")
         latest = latest_checkpoint(out)
         if latest is not None:
             try:

@@ -419,3 +419,16 @@ def test_two_node_loopback_ray_cluster_gives_the_local_results(tmp_path):
             for d in ("sweep_local", "sweep_ray")]
     assert len(rows[0]) == 4 and rows[0]["error"].isna().all() and rows[1]["error"].isna().all()
     pd.testing.assert_frame_equal(rows[0][keys + metrics], rows[1][keys + metrics])
+
+
+def test_a_run_folder_from_before_run_json_counts_as_finished_and_is_never_overwritten(tmp_path):
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "run_config.json").write_text(json.dumps({"env": "ButtonPress-v0", "action_mode": "goal_delta"}))
+    (out / "timing.json").write_text(json.dumps({"timesteps": 1000, "wall_s": 1.0, "steps_per_s": 1000.0}))
+    (out / "final_model.zip").write_bytes(b"an older run's model")
+    assert train_ppo.is_finished(out, 1000) and not train_ppo.is_finished(out, 2000)
+    with pytest.raises(SystemExit, match="older train_ppo.py"):  # more steps asked: refused, not restarted
+        train_ppo.main(["--total-timesteps", "2000", "--out", str(out), "--verbose", "0", "--override", TINY])
+    assert (out / "final_model.zip").read_bytes() == b"an older run's model"
+    assert not (out / train_ppo.RUN_FILE).exists()
