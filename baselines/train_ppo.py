@@ -260,9 +260,10 @@ def resume_checkpoint_callback():
         (``PPO.save``: parameters, optimiser state, ``num_timesteps``), ``ppo_vecnormalize_<N>_steps.pkl``,
         ``ppo_state_<N>_steps.json`` (RNG states, wall time) and last, atomically, ``latest.json``."""
 
-        def __init__(self, folder: Path, freq: int, on_save, wall_s):
+        def __init__(self, folder: Path, freq: int, on_save, wall_s, eval_env=None):
             super().__init__()
             self.folder, self.freq, self.on_save, self.wall_s = folder, max(int(freq), 1), on_save, wall_s
+            self.eval_env = eval_env
             self.last_saved: int | None = None
 
         def _on_training_start(self) -> None:
@@ -293,7 +294,8 @@ def resume_checkpoint_callback():
                 latest["vecnormalize"] = stats
             _write_json(self.folder / latest["state"], {
                 "num_timesteps": steps, "wall_s": self.wall_s(), "time": time.time(),
-                "rng": rng_state(self.model.get_env())})
+                "rng": rng_state(self.model.get_env()),
+                "eval_rng": rng_state(self.eval_env)["envs"] if self.eval_env is not None else None})
             _write_json(self.folder / LATEST_FILE, latest)
             self.last_saved = steps
             self.on_save(latest)
@@ -453,6 +455,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             model = PPO.load(ckpt_dir / latest["model"], env=env, device="cpu")  # parameters + optimiser state
             model.verbose = args.verbose
             restore_rng_state(state["rng"], model.get_env())  # after load: PPO.load re-seeds every RNG
+            if state.get("eval_rng"):  # the evaluation episodes continue their stream too
+                restore_rng_state({**state["rng"], "envs": state["eval_rng"]}, eval_env)
         else:
             model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
         model.set_logger(logger)
@@ -482,7 +486,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if start_step:
             print(f"resuming {out} from checkpoints/{latest['model']} ({start_step} of {total} env steps)", flush=True)
         checkpoint = ResumeCheckpoint(ckpt_dir, ckpt_freq, lambda saved: write_status(
-            num_timesteps=saved["step"], last_checkpoint=f"checkpoints/{saved['model']}", wall_s=wall_s()), wall_s)
+            num_timesteps=saved["step"], last_checkpoint=f"checkpoints/{saved['model']}", wall_s=wall_s()), wall_s,
+            eval_env)
         evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
                                   log_path=str(out / "eval"), best_model_save_path=str(out), deterministic=True,
                                   verbose=0)

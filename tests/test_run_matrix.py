@@ -157,6 +157,7 @@ def test_a_stopped_run_resumes_from_its_last_checkpoint_and_a_finished_one_is_le
     assert latest["step"] == 256
     saved = json.loads((out / "checkpoints" / latest["state"]).read_text())
     assert {"python", "numpy", "torch", "envs"} <= set(saved["rng"]) and len(saved["rng"]["envs"]) == 2
+    assert len(saved["eval_rng"]) == 1  # the evaluation env's stream too
     from stable_baselines3 import PPO
 
     ckpt = PPO.load(out / "checkpoints" / latest["model"], device="cpu")
@@ -432,3 +433,13 @@ def test_a_run_folder_from_before_run_json_counts_as_finished_and_is_never_overw
         train_ppo.main(["--total-timesteps", "2000", "--out", str(out), "--verbose", "0", "--override", TINY])
     assert (out / "final_model.zip").read_bytes() == b"an older run's model"
     assert not (out / train_ppo.RUN_FILE).exists()
+
+
+@pytest.mark.slow
+def test_the_matrix_with_a_ray_address_where_no_cluster_answers_exits_2(tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'impedance-gym[ray]')")
+    proc = _matrix_cli(*TINY_MATRIX, "--seeds", "0", "--steps-scale", SCALE_512, "--runs-dir", str(tmp_path / "r"),
+                       "--backend", "ray", "--ray-address", "127.0.0.1:1", timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr[-2000:]
+    assert "run_matrix.py: error: --ray-address 127.0.0.1:1" in proc.stderr
+    assert not (tmp_path / "r" / "ButtonPress-v0_goal_delta_s0").exists()  # nothing was started
