@@ -281,7 +281,8 @@ class LoopbackCluster:
     temp dir of their own. Stopped by process id: ``ray stop`` would stop every Ray on the machine."""
 
     def __init__(self):
-        self.temp = tempfile.mkdtemp(prefix="igray-", dir="/tmp")  # Ray's socket paths must stay short
+        # Ray's socket paths must stay short (a pytest tmp_path can be too long)
+        self.temp = tempfile.mkdtemp(prefix="igray-", dir="/tmp" if os.path.isdir("/tmp") else None)
         self.port = _free_port()
         self.address = f"127.0.0.1:{self.port}"
         self.nodes: list[subprocess.Popen] = []
@@ -294,7 +295,10 @@ class LoopbackCluster:
         self.nodes.append(subprocess.Popen(
             [sys.executable, "-c", _RAY_CLI, "start", "--block", "--node-ip-address", "127.0.0.1", "--num-cpus", "1",
              "--temp-dir", str(Path(self.temp) / name), "--disable-usage-stats", *args, *argv],
-            stdout=log, stderr=subprocess.STDOUT, env={**_env(), "RAY_USAGE_STATS_ENABLED": "0"},
+            stdout=log, stderr=subprocess.STDOUT, env={**_env(), "RAY_USAGE_STATS_ENABLED": "0",
+                                                       # fixed by default (44217, 44227): another Ray would clash
+                                                       "AUTOSCALER_METRIC_PORT": str(_free_port()),
+                                                       "DASHBOARD_METRIC_PORT": str(_free_port())},
             start_new_session=True))
 
     def start(self) -> None:
@@ -386,8 +390,12 @@ def test_two_node_loopback_ray_cluster_gives_the_local_results(tmp_path):
                              env=_env(), cwd=ROOT)  # the local side meanwhile, one run at a time
     try:
         cluster.start()
-        exposed = [item for item in cluster.listeners() if not _is_loopback(item)]
-        assert not exposed, f"the test cluster listens beyond loopback: {exposed}"
+        if shutil.which("ss"):  # iproute2; without it the cluster is still on 127.0.0.1, just not checked
+            listening = cluster.listeners()
+            assert any("gcs_server" in item for item in listening), listening  # the check sees the cluster
+            exposed = [item for item in listening if not _is_loopback(item)]
+            assert not exposed, f"the test cluster listens beyond loopback: {exposed}"
+            print(f"two-node cluster at {cluster.address}: {len(listening)} listeners, all on loopback: {listening}")
         proc = _matrix_cli(*TINY_MATRIX, "--seeds", "0,1", "--steps-scale", SCALE_512, "--runs-dir",
                            str(tmp_path / "ray"), "--backend", "ray", "--ray-address", cluster.address)
         assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:] + cluster.logs()
