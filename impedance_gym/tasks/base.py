@@ -139,6 +139,17 @@ class SpringJoint:
         return -float(data.qfrc_spring[self.dof] + data.qfrc_damper[self.dof])
 
 
+def moment_about_axis(wrench: np.ndarray, tip: np.ndarray, point: np.ndarray, axis: np.ndarray) -> float:
+    """The moment (N m) of a wrench (force, moment about ``tip``) about the line through ``point`` along the
+    unit ``axis``: ``axis . (m_tip + (tip - point) x f)``. Scalar math: ``np.cross`` costs ~5 us per env step."""
+    fx, fy, fz, mx, my, mz = wrench.tolist()
+    px, py, pz = point.tolist()
+    tx, ty, tz = tip.tolist()
+    ax, ay, az = axis.tolist()
+    rx, ry, rz = tx - px, ty - py, tz - pz
+    return ax * (mx + ry * fz - rz * fy) + ay * (my + rz * fx - rx * fz) + az * (mz + rx * fy - ry * fx)
+
+
 class Task:
     """Base of every task (see the module docstring). Subclasses set the class attributes and hooks."""
 

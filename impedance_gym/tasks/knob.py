@@ -11,7 +11,14 @@ import numpy as np
 from impedance_gym import se3
 from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
-from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task
+from impedance_gym.tasks.base import (
+    Experiment,
+    GraspSpec,
+    ProgressMetric,
+    SpringJoint,
+    Task,
+    moment_about_axis,
+)
 from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 KNOB_NOMINAL_POS = np.array([0.60, 0.25, 0.90])  # world position of the knob centre
@@ -202,13 +209,7 @@ class KnobTurnTask(Task):
         world frame, noisy with ``ft_noise_std``); referred to the centre c it is ``m_tip + (tip - c) x f``,
         and its component along the axis is what turns the knob: k theta when held still against the spring.
         """
-        fx, fy, fz, mx, my, mz = self.sim.measured_wrench.tolist()  # scalar math: np.cross costs ~5 us per step
-        tx, ty, tz = self.tip.tolist()
-        cx, cy, cz = self.knob_centre.tolist()
-        ax, ay, az = self.knob_axis.tolist()
-        rx, ry, rz = tx - cx, ty - cy, tz - cz
-        return (ax * (mx + ry * fz - rz * fy) + ay * (my + rz * fx - rx * fz)
-                + az * (mz + rx * fy - ry * fx))  # fmt: skip
+        return moment_about_axis(self.sim.measured_wrench, self.tip, self.knob_centre, self.knob_axis)
 
     def grasping_rotation(self, ready_rotation: np.ndarray) -> np.ndarray:
         """The ready hand orientation, turned the least so that its z axis lies along the knob axis."""

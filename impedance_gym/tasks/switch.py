@@ -10,7 +10,7 @@ import numpy as np
 
 from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
-from impedance_gym.tasks.base import Experiment, ProgressMetric, Task, sample
+from impedance_gym.tasks.base import Experiment, ProgressMetric, Task, moment_about_axis, sample
 from impedance_gym.validation import check_nonnegative, check_range, check_vector
 
 SWITCH_NOMINAL_POS = np.array([0.62, 0.0, 0.70])  # world position of the switch mount (desk top)
@@ -304,9 +304,7 @@ class SwitchToggleTask(Task):
 
     def hand_torque(self) -> float:
         """Moment (N m) about the hinge axis of the measured wrench the hand exerts (+ turns the rocker on)."""
-        wrench = self.sim.measured_wrench
-        moment = wrench[3:] + np.cross(self.tip - self.pivot, wrench[:3])
-        return float(moment @ PIVOT_AXIS)
+        return moment_about_axis(self.sim.measured_wrench, self.tip, self.pivot, PIVOT_AXIS)
 
     # -- task hooks ---------------------------------------------------------------------------------
     def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
