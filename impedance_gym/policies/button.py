@@ -19,6 +19,13 @@ never see the button's stiffness.
 
 ``stationary-goal`` (thesis §5.2.1, trial 1): x_d is placed once at the end of the button
 (cap top + nominal 5 mm travel along the axis) and left there.
+
+``stationary-goal-beyond`` (thesis §5.2.1, trials 2 and 3; ButtonPress only, not in the sweeps' policy list):
+x_d is placed once 5 cm beyond the end of the button (cap top + 5 mm + 5 cm along the axis); "the
+manipulator retracts back as it reaches the end of the button using position feedback": once the hand's
+point on the axis is 95 % of the nominal travel past the cap top, x_d goes back to 2 cm above the cap.
+Both are :class:`StationaryGoalPolicy`; ``StationaryGoalPolicy(env, beyond=..., retract=...)`` sets the
+goal depth past the nominal end (m) and the retract for any other trial.
 """
 
 from __future__ import annotations
@@ -44,15 +51,42 @@ class ButtonObservation(ArmObservation):
 
 
 class StationaryGoalPolicy(ScriptedPolicy):
+    """x_d placed once ``beyond`` (m) past the nominal end of travel; with ``retract``, x_d goes back to
+    ``retract_offset`` above the cap once the hand is ``reached_fraction`` of the nominal travel deep."""
+
     name = "stationary-goal"
+    beyond = 0.0  # m past the nominal end of travel (trial 1: 0, the goal at the end)
+    retract = False
+    reached_fraction = 0.95  # of the nominal travel: "as it reaches the end of the button"
+    retract_offset = 0.02  # m above the cap (the moving goal's pre-press pose)
+
+    def __init__(self, env, beyond: float | None = None, retract: bool | None = None) -> None:
+        super().__init__(env)
+        if beyond is not None:
+            self.beyond = float(beyond)
+        if retract is not None:
+            self.retract = bool(retract)
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         ob = ButtonObservation(obs)
         if self.phase == 0:
-            self.target = ob.button_top + NOMINAL_TRAVEL * ob.axis
+            self.target = ob.button_top + (NOMINAL_TRAVEL + self.beyond) * ob.axis
+            self.back = ob.button_top - self.retract_offset * ob.axis
             self.rot = ob.pressing_rotation()
             self.phase = 2
-        return self.action_towards(ob, self.target, self.rot)
+        if self.phase == 2 and self.retract:
+            s = float((ob.hand_pos - ob.button_top) @ ob.axis)
+            if s >= self.reached_fraction * NOMINAL_TRAVEL:
+                self.phase = 3
+        return self.action_towards(ob, self.back if self.phase == 3 else self.target, self.rot)
+
+
+class StationaryGoalBeyondPolicy(StationaryGoalPolicy):
+    """Thesis §5.2.1 trials 2 and 3: x_d 5 cm beyond the end of the button, retract on reaching the end."""
+
+    name = "stationary-goal-beyond"
+    beyond = 0.05
+    retract = True
 
 
 class MovingGoalPolicy(ScriptedPolicy):
@@ -108,4 +142,5 @@ class MovingGoalPolicy(ScriptedPolicy):
         return self.action_towards(ob, self.pre_press, self.rot)
 
 
-POLICIES = {"moving-goal": MovingGoalPolicy, "stationary-goal": StationaryGoalPolicy}
+POLICIES = {"moving-goal": MovingGoalPolicy, "stationary-goal": StationaryGoalPolicy,
+            "stationary-goal-beyond": StationaryGoalBeyondPolicy}
