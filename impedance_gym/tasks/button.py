@@ -100,7 +100,8 @@ class ButtonPressTask(Task):
     | ``damping`` | 0.5 | button damping, N s/m |
     | ``travel`` | 0.005 | full travel, m (0.001 <= travel <= 0.02) |
     | ``button_pos_range`` | (0.03, 0.03, 0.0) | half-widths (m, each <= 0.1) of the uniform offset of the button |
-    | ``button_tilt_range`` | 0.0 | max tilt (rad, <= 0.5) of the button axis from vertical |
+    | ``button_tilt_range`` | 0.0 | max tilt (rad, <= 0.5) of the button axis from vertical, uniform in [0, max] |
+    | ``button_tilt`` | None | a fixed tilt (rad, <= 0.5), replacing the sampled one (heading still drawn per reset) |
     {common argument rows}
 
     ## Version History
@@ -123,6 +124,7 @@ class ButtonPressTask(Task):
         travel: float = 0.005,
         button_pos_range: tuple[float, float, float] = (0.03, 0.03, 0.0),
         button_tilt_range: float = 0.0,
+        button_tilt: float | None = None,
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.button_damping = check_nonnegative("damping", damping)
@@ -131,6 +133,7 @@ class ButtonPressTask(Task):
             raise ValueError(f"travel must be in [{MIN_TRAVEL}, {MAX_TRAVEL}] m, got {travel!r}")
         self.button_pos_range = check_vector("button_pos_range", button_pos_range, 3, upper=MAX_BUTTON_OFFSET)
         self.button_tilt_range = check_nonnegative("button_tilt_range", button_tilt_range, upper=0.5)
+        self.button_tilt = None if button_tilt is None else check_nonnegative("button_tilt", button_tilt, upper=0.5)
         self.spring = SpringJoint("button_slide", self.stiffness_range, self.button_damping, (0.0, self.travel))
         self._place_button(BUTTON_NOMINAL_POS.copy(), np.array([0.0, 0.0, -1.0]))
 
@@ -164,7 +167,10 @@ class ButtonPressTask(Task):
         self.spring.initialize(m, rng)
         m.body_pos[self._cap] = (0.0, 0.0, self.travel + CAP_PROTRUSION - 0.004)
         pos = BUTTON_NOMINAL_POS + rng.uniform(-1.0, 1.0, 3) * self.button_pos_range
-        tilt = rng.uniform(0.0, self.button_tilt_range) if self.button_tilt_range else 0.0
+        if self.button_tilt is not None:
+            tilt = self.button_tilt
+        else:
+            tilt = rng.uniform(0.0, self.button_tilt_range) if self.button_tilt_range else 0.0
         heading = rng.uniform(0.0, 2.0 * np.pi)
         quat = se3.quat_from_axis_angle(np.array([np.cos(heading), np.sin(heading), 0.0]), tilt)
         m.body_pos[self._base] = pos

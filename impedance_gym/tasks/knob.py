@@ -119,7 +119,8 @@ class KnobTurnTask(Task):
     ``sparse``: 1 on the success step, else 0.
 
     ## Success (``info["is_success"]``)
-    The knob angle is at least 95 % of its range while the knob is grasped, at the end of an env step.
+    The knob angle is at least 95 % of its range (``turned_fraction``) while the knob is grasped, at the end of
+    an env step.
     The episode terminates on success. ``info`` also reports ``knob_angle`` and ``knob_max_angle`` (rad,
     the latter over every physics step) and ``knob_axis_moment`` (N m): the measured wrench's moment about the
     knob axis through the knob centre, positive in the turning sense (k theta when the knob is held still).
@@ -144,6 +145,7 @@ class KnobTurnTask(Task):
     | ``max_angle`` | 1.4 | rotation range (end stop), rad (0 < max_angle <= 2.5) |
     | ``knob_pos_range`` | (0.03, 0.02, 0.03) | half-widths (m) of the uniform offset of the knob centre |
     | ``knob_yaw_range`` | 0.0 | max yaw (rad, <= 0.5) of the knob axis about world z, uniform +- |
+    | ``turned_fraction`` | 0.95 | success: angle >= this times ``max_angle`` (0 < f <= 2; 1: the stop; > 1: never) |
     {common argument rows}
 
     ## Version History
@@ -168,12 +170,15 @@ class KnobTurnTask(Task):
         max_angle: float = 1.4,
         knob_pos_range: tuple[float, float, float] = (0.03, 0.02, 0.03),
         knob_yaw_range: float = 0.0,
+        turned_fraction: float | None = None,
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.knob_damping = check_nonnegative("damping", damping)
         self.max_angle = check_nonnegative("max_angle", max_angle, positive=True, upper=MAX_KNOB_ANGLE)
         self.knob_pos_range = check_vector("knob_pos_range", knob_pos_range, 3, upper=0.1)
         self.knob_yaw_range = check_nonnegative("knob_yaw_range", knob_yaw_range, upper=MAX_KNOB_YAW)
+        fraction = TURNED_FRACTION if turned_fraction is None else turned_fraction  # read at make time
+        self.turned_fraction = check_nonnegative("turned_fraction", fraction, positive=True, upper=2.0)
         self.spring = SpringJoint("knob_hinge", self.stiffness_range, self.knob_damping, (0.0, self.max_angle))
         self._place_knob(KNOB_NOMINAL_POS.copy(), KNOB_NOMINAL_AXIS.copy())
 
@@ -216,7 +221,7 @@ class KnobTurnTask(Task):
         return se3.aligned_rotation(ready_rotation, self.knob_axis)
 
     def progress_target(self) -> float:
-        return TURNED_FRACTION * self.max_angle
+        return self.turned_fraction * self.max_angle
 
     # -- task hooks -------------------------------------------------------------------------------
     def initialize_episode(self, m: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> dict[str, Any]:
@@ -246,7 +251,7 @@ class KnobTurnTask(Task):
 
     def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.knob_angle
-        success = self.grasped and angle >= TURNED_FRACTION * self.max_angle
+        success = self.grasped and angle >= self.turned_fraction * self.max_angle
         info = {
             "is_success": bool(success),
             "env_stiffness": self.env_stiffness,
