@@ -4,13 +4,19 @@ Runs the thesis's chapter 5 experiments with several seeds through :func:`impeda
 (so a re-run resumes and the tables do not depend on the worker count) and writes ``report.md`` with tables
 and figures next to it:
 
-* Button (§5.2.1): stationary vs moving goal at 200 and 400 N/m; a stiffness sweep 50-1600 N/m with the
-  static prediction of where the stationary goal stops, x = K_P d / (K_P + k) (d = 5 mm, the goal at the
-  nominal end of travel), beside the measured final travel.
-* Knob (§5.2.2): stationary goal at 1.2 rad vs moving goal at 10 N m/rad, and a stiffness sweep.
+* Button (§5.2.1): stationary (trial-1 goal) vs moving goal at 200 and 400 N/m; a stiffness sweep 50-1600 N/m
+  with the static prediction of where the stationary goal stops, x = K_P d / (K_P + k) (d = 5 mm, the goal at the
+  nominal end of travel), beside the measured final travel; the stationary-goal trials 1-3 as the thesis set
+  them up (trials 2-3: x_d 5 cm beyond the end, retract on reaching it) with their statics; which joint the
+  moving goal drives past its limit on a soft button, and when; where the goal clamp's 15 N ends the method's
+  claim (a sweep to 6400 N/m).
+* Knob (§5.2.2): stationary goal at 1.2 rad vs moving goal at 10 N m/rad, and a stiffness sweep; the knob turned
+  on to its end stop past the 95 % success threshold (``turned_fraction``).
 * Door (§5.2.3): stationary vs moving at 10 N m/rad and 30 deg, the achieved vs the ideal knob arc, joint
   torques vs limits (time-series figure), a stiffness sweep.
 * F/T noise (table 5.5) and joint-state noise on the door: success rate vs noise std.
+* Button, knob and door with the Euler (ZYX) orientation error beside the quaternion one; the button tilted
+  0, 0.2, 0.4 rad (``button_tilt``).
 * Time-series figures like the thesis's for each task (the ``demo`` figures).
 
 Every number in the text is computed from the runs; where the simulation disagrees with the thesis the
@@ -129,7 +135,7 @@ def _md_table(summary, param: str, unit: str, extra: dict[str, str] | None = Non
             elif key == "policy":
                 cells.append(str(row["policy"]))
             elif key == param:
-                cells.append(f"{row[key]:g}")
+                cells.append(f"{row[key]:g}" if isinstance(row[key], (int, float)) else str(row[key]))
             else:
                 cells.append(_num(row.get(key)))
         lines.append("| " + " | ".join(cells) + " |")
@@ -297,8 +303,11 @@ def _button_section(ctx: ReportContext) -> str:
     add(_setting("button at its nominal pose"))
     add(_md_table(sum_b, "stiffness", "N/m"))
     st200, mv200 = _row(sum_b, "stationary-goal", stiffness=200.0), _row(sum_b, "moving-goal", stiffness=200.0)
-    add(f"\nAs in the thesis, the stationary goal at the end of the button fails (success "
-        f"{_num(st200['success_rate'])} at 200 N/m) and the moving goal succeeds ({_num(mv200['success_rate'])}).\n")
+    add(f"\nThe `stationary-goal` rows are the thesis's **trial 1** goal (x_d at the end of travel, 5 mm past the cap "
+        "top) at both stiffnesses: the 400 N/m row is that goal on a stiffer button, not the thesis's trial 3 (400 N/m "
+        "with x_d 5 cm beyond the end), which the next section runs with trial 2. As in the thesis, trial 1 fails "
+        f"(success {_num(st200['success_rate'])} at 200 N/m) and the moving goal succeeds "
+        f"({_num(mv200['success_rate'])}).\n")
     res_bs, sum_bs = ctx.sweep("ButtonPress-v0", "stiffness", (50, 100, 200, 400, 800, 1600), "button_sweep",
                                env_kwargs=BUTTON_NOMINAL, log=True)
     fit = _button_figure(res_bs, ctx.out / "button_stationary_vs_model.png")
@@ -406,6 +415,285 @@ def _joint_noise_section(ctx: ReportContext) -> str:
                       "![joint noise](door_joint_noise.png)\n", _md_table(sum_j, "joint_noise_std", "rad")])
 
 
+# -- button trials, torque limits, goal clamp, orientation modes (issue 13 items 1, 3, 6, 7, 8) ----------
+BUTTON_BEYOND = 0.05  # m: thesis trials 2-3, the stationary goal 5 cm beyond the end of travel
+BUTTON_TRAVEL = 0.005  # m, the button's travel (thesis: 5 mm)
+
+
+def _rollouts(env_id: str, policy: str, env_kwargs: dict[str, Any], seeds, configure=None):
+    """Direct episodes (not a sweep: for policies or policy settings the sweeps do not name), recorded.
+
+    ``configure(policy)`` may set the policy's attributes before the episodes. Returns (results, env task
+    of the last episode)."""
+    from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
+
+    env, pol = make_env_and_policy(env_id, policy, {**REPORT_ENV_KWARGS, **env_kwargs})
+    if configure is not None:
+        configure(pol)
+    try:
+        results = [run_episode(env, pol, seed, record=True) for seed in seeds]
+        return results, env.unwrapped.task
+    finally:
+        env.close()
+
+
+def _button_trials_section(ctx: ReportContext) -> str:
+    """Thesis §5.2.1's three stationary-goal trials as the thesis set them up (issue 13 item 1)."""
+    seeds = range(ctx.episodes)
+    trials = (("1", 200.0, "stationary-goal", 0.0), ("(trial-1 goal at 400 N/m; no thesis trial)", 400.0,
+              "stationary-goal", 0.0), ("2", 200.0, "stationary-goal-beyond", BUTTON_BEYOND),
+              ("3", 400.0, "stationary-goal-beyond", BUTTON_BEYOND))  # fmt: skip
+    text = ["## Button: the thesis's stationary-goal trials 1-3 (§5.2.1)\n",
+            _setting(f"button at its nominal pose, {ctx.episodes} seeds per row, direct episodes"),
+            "Trial 1: x_d at the end of travel (cap top + 5 mm, policy `stationary-goal`). Trials 2 and 3: x_d 5 cm "
+            "beyond the end (cap top + 55 mm), retracted to 2 cm above the cap once the hand is 95 % of the 5 mm "
+            "deep (\"retracts back as it reaches the end of the button using position feedback\"; policy "
+            "`stationary-goal-beyond`). Statics: the goal pushes K_P (d - x) at travel x (d = goal depth past the "
+            "cap top); the spring takes k x. Trial 1 stops where K_P (d - x) = k x, x = K_P d / (K_P + k); with "
+            "d = 55 mm the push at the end stop, K_P (d - 5 mm), is the force the end stop must take beside k 5 mm.\n",
+            "| trial | k (N/m) | goal depth d (mm) | success | max travel (mm) | predicted | push at the end stop "
+            "K_P (d - 5 mm) vs spring k 5 mm (N) | mean peak force (N) | max peak force (N) | mean max torque ratio "
+            "| max torque ratio |", "|" + "---|" * 11]
+    rows = {}
+    for label, k, policy, beyond in trials:
+        results, _ = _rollouts("ButtonPress-v0", policy, {**BUTTON_NOMINAL, "stiffness": k}, seeds)
+        d = BUTTON_TRAVEL + beyond
+        travel = np.array([float(np.max(r.trace["button_max_travel"])) for r in results])
+        final = np.array([float(r.trace["button_travel"][-1]) for r in results])
+        peak = np.array([r.peak_force for r in results])
+        ratio = np.array([r.max_torque_ratio for r in results])
+        wins = sum(r.is_success for r in results)
+        if beyond:
+            predicted = "end stop reached (5 mm), pressed"
+            statics = f"{_num(KP * (d - BUTTON_TRAVEL))} vs {_num(k * BUTTON_TRAVEL)}"
+        else:
+            predicted = f"stops at {_num(1e3 * KP * d / (KP + k))} (final: {_num(1e3 * final.mean())})"
+            statics = "— (the goal is at the end stop: the push there is 0)"
+        rows[label] = {"wins": wins, "n": len(results), "travel": travel, "peak": peak, "ratio": ratio, "k": k}
+        text.append(f"| {label} | {k:g} | {1e3 * d:g} | {wins}/{len(results)} | {_num(1e3 * travel.mean())} | "
+                    f"{predicted} | {statics} | {_num(peak.mean())} | {_num(peak.max())} | {_num(ratio.mean())} | "
+                    f"{_num(ratio.max())} |")
+    t2, t3 = rows["2"], rows["3"]
+    text.append(
+        f"\nTrial 1 fails as in the thesis (statics above; the maximum travel overshoots the static value while "
+        "the hand comes down, and its torque ratio near 1 is S1's gravity load on the way down, see the next "
+        "section). Trial 2 succeeds here as in the thesis "
+        f"({t2['wins']}/{t2['n']}), but by slamming: the goal 5.5 cm away pulls the hand onto the end stop, the "
+        f"impact reaches {_num(t2['peak'].min())}-{_num(t2['peak'].max())} N and the commanded torques "
+        f"{_num(t2['ratio'].min())}-{_num(t2['ratio'].max())} x their limits"
+        f". **Trial 3 disagrees with the thesis:** the thesis says the hand does not reach the end of a "
+        f"400 N/m button; here it does ({t3['wins']}/{t3['n']} successes, max travel "
+        f"{_num(1e3 * t3['travel'].mean())} mm, impact {_num(t3['peak'].min())}-{_num(t3['peak'].max())} N, torque "
+        f"ratio up to {_num(t3['ratio'].max())}), and statics say it must: the push K_P (d - x) is "
+        f"{_num(KP * (BUTTON_TRAVEL + BUTTON_BEYOND))} N at first contact and {_num(KP * BUTTON_BEYOND)} N at the end "
+        f"stop, against the spring's {_num(400 * BUTTON_TRAVEL)} N there; a goal 5 cm beyond presses every button "
+        f"up to k = K_P 50 mm / 5 mm = {_num(KP * BUTTON_BEYOND / BUTTON_TRAVEL)} N/m. A failure at 400 N/m cannot "
+        "come from this setup's statics; the thesis gives nothing else (no force limit, no torque saturation in its "
+        "trial) that would explain it.\n")
+    return "\n".join(text)
+
+
+def _button_torque_section(ctx: ReportContext) -> str:
+    """Which joint passes its torque limit when the moving goal presses a soft button, and when (item 8)."""
+    from impedance_gym.evaluation.episodes import make_env_and_policy
+    from impedance_gym.robot import ARM_JOINTS, TORQUE_LIMITS
+
+    text = ["## Button: the moving goal at the torque limits on a soft button\n",
+            _setting("button at its nominal pose, moving goal, seed 0"),
+            "| k (N/m) | max torque ratio | joint | env step (s) | phase | travel then (mm) | hand speed along the "
+            "axis before (cm/s) | predicted impact speed (K_P lambda - k x)/K_D (cm/s) | joint's gravity load "
+            "(N m, ratio) | force step at the impact (N) |", "|" + "---|" * 10]
+    for k in (50.0, 200.0, 800.0):
+        env, pol = make_env_and_policy("ButtonPress-v0", "moving-goal", {**REPORT_ENV_KWARGS, **BUTTON_NOMINAL,
+                                                                          "stiffness": k})
+        try:
+            u = env.unwrapped
+            obs, info = env.reset(seed=0)
+            rows = []
+            while True:
+                action = pol(obs, info)
+                phase, lam = pol.phase, getattr(pol, "lam", math.nan)
+                obs, _, terminated, truncated, info = env.step(action)
+                s = float((info["ee_pose"][:3, 3] - u.task.button_top) @ u.task.button_axis)
+                gravity = np.array(u.sim.data.qfrc_bias[:7])  # at low speed: the gravity load
+                rows.append((float(info["max_torque_ratio"]), np.abs(info["joint_torque"]) / TORQUE_LIMITS, phase,
+                             float(info["time"]), s, lam, float(info["button_travel"]), gravity,
+                             float(np.linalg.norm(info["ee_wrench"][:3]))))
+                if terminated or truncated:
+                    break
+        finally:
+            env.close()
+        i = int(np.argmax([r[0] for r in rows]))
+        ratio, per_joint, phase, t, s, lam, travel, gravity, _ = rows[i]
+        j = int(np.argmax(per_joint))
+        v = (rows[i - 1][4] - rows[i - 3][4]) / 0.04 if i >= 3 else math.nan
+        predicted_v = (KP * lam - k * rows[i - 1][6]) / 22.5
+        grav = abs(float(rows[i - 1][7][j]))
+        gravity_share = grav / TORQUE_LIMITS[j]
+        text.append(f"| {k:g} | {_num(ratio)} | {ARM_JOINTS[j]} | {_num(t)} | {phase} | {_num(1e3 * travel)} | "
+                    f"{_num(100 * v)} | {_num(100 * predicted_v)} | {_num(grav)} ({_num(grav / TORQUE_LIMITS[j])}) | "
+                    f"{_num(rows[i][8] - rows[i - 1][8])} |")
+    lam_ratio = {}
+    for lam in (0.002, 0.003, 0.005):
+        results, _ = _rollouts("ButtonPress-v0", "moving-goal", {**BUTTON_NOMINAL, "stiffness": 50.0}, (0,),
+                               lambda pol, lam=lam: setattr(pol, "lambda_start", lam))
+        lam_ratio[lam] = results[0].max_torque_ratio
+    text.append(
+        "\nThe limit passed is the shoulder joint S1's (50 N m), and only in the env step in which the cap reaches "
+        "the end of travel (phase 2, travel 5 mm; on the stiff 800 N/m button the peak stays below 1 and falls "
+        f"elsewhere). S1 carries the arm's gravity load throughout (the bias torque above, {_num(gravity_share)} of "
+        "its limit: the real Baxter's S1 gravity-assist spring is not modelled), so about 9 N m are left; the "
+        "end-stop impact at the approach speed the press goal sets, v = (K_P lambda - k x)/K_D (measured beside it: "
+        "faster on a soft button, whose spring brakes less), takes the rest for that one step, and the applied "
+        "torque is clipped at the limit there. It is not the press goal raised too fast: starting lambda at 2, 3 or "
+        "5 mm gives a peak ratio of " + ", ".join(_num(lam_ratio[v]) for v in (0.002, 0.003, 0.005))
+        + " at 50 N/m (seed 0), no trend, since the impact speed depends on where the last raise fell. It is S1's "
+        "gravity margin meeting an end-stop impact; the policy's torque check (0.95) cannot act on a one-step "
+        "transient, and the policy is left as it is.\n")
+    return "\n".join(text)
+
+
+def _goal_clamp_section(ctx: ReportContext) -> str:
+    """Where the moving goal's "whatever the stiffness" ends: the goal clamp's force cap (item 7)."""
+    from impedance_gym.tasks.button import TASK_BOX
+
+    box_bottom = float(TASK_BOX[0][2])  # m: the lowest goal z ButtonPress-v0's task box allows
+    seeds = range(max(1, ctx.episodes // 2))
+    ks = (800.0, 1600.0, 3200.0, 6400.0)
+    text = ["## Button: where \"whatever the stiffness\" ends (the goal clamp)\n",
+            _setting(f"button at its nominal pose, moving goal, {len(seeds)} seeds per row, direct episodes"),
+            "x_d is kept within `max_goal_offset` (0.10 m) of the hand and inside the task box (z >= "
+            f"{box_bottom:g} m, m = 0.108 m below the cap top), so the goal pushes at most K_P max_goal_offset = "
+            "15 N (and at most K_P (m - x) at travel x): a button needing k 5 mm more than that stops at "
+            "x = K_P offset / k (or K_P m/(K_P + k)). The moving goal's own end-of-travel test (after a raise the "
+            "hand advances K_P/(K_P + k) of it; below 5 % the end stop is sensed, i.e. for k > 19 K_P = 2850 N/m) "
+            "stops it earlier; rows marked 'stall test 0.4 %' relax that test (and allow 600 env steps, the raises "
+            "of 3 mm take that long) so that the clamp shows alone.\n",
+            "| k (N/m) | policy setting | max_goal_offset (m) | success | max travel (mm) | predicted min(5 mm, "
+            "K_P offset/k, K_P m/(K_P + k)) (mm) | max goal lead (m) | mean peak force (N) | max torque ratio |",
+            "|" + "---|" * 9]
+
+    def relaxed(pol):
+        pol.stall_ratio = 0.004
+
+    for k in ks:
+        for setting, offset, configure, steps in (("default", 0.1, None, None), ("stall test 0.4 %", 0.1, relaxed, 600),
+                                                  ("stall test 0.4 %", 0.3, relaxed, 600)):
+            kwargs = {**BUTTON_NOMINAL, "stiffness": k, "max_goal_offset": offset}
+            if steps:
+                kwargs["max_episode_steps"] = steps
+            results, task = _rollouts("ButtonPress-v0", "moving-goal", kwargs, seeds, configure)
+            travel = np.array([float(np.max(r.trace["button_max_travel"])) for r in results])
+            lead = max(float(np.max((r.trace["goal_pos"] - r.trace["hand_pos"]) @ task.button_axis)) for r in results)
+            margin = float(task.button_top[2]) - box_bottom  # the goal's reach below the cap top
+            # the hand at travel x: x_d at most min(offset, margin - x) beyond it, so k x = K_P min(...)
+            predicted = min(BUTTON_TRAVEL, KP * offset / k, KP * margin / (KP + k))
+            text.append(f"| {k:g} | {setting} | {offset:g} | {sum(r.is_success for r in results)}/{len(results)} | "
+                        f"{_num(1e3 * travel.mean())} | {_num(1e3 * predicted)} | {_num(lead)} | "
+                        f"{_num(np.mean([r.peak_force for r in results]))} | "
+                        f"{_num(max(r.max_torque_ratio for r in results))} |")
+    text.append(f"\nThe claim \"whatever the stiffness\" ends at k = K_P max_goal_offset / 5 mm = "
+                f"{_num(KP * 0.1 / BUTTON_TRAVEL)} N/m (success, 95 % of the travel, up to "
+                f"{_num(KP * 0.1 / 0.00475)} N/m): past it the travel follows x = 15 N / k. A larger `max_goal_offset` "
+                "buys almost nothing on this desk, since the task box holds x_d within m = 0.108 m of the cap top "
+                "as well. The default policy stops sooner, at 3200 N/m, by its stall test (it reads the stiff spring "
+                "as the end stop after 0.6 mm), before the clamp binds: on a stiff button the moving goal's limits "
+                "are its own end-stop test first and the clamp's 15 N second.\n")
+    return "\n".join(text)
+
+
+def _knob_till_end_section(ctx: ReportContext) -> str:
+    """The knob turned till the end stop, past the 95 % success threshold (item 3)."""
+    from impedance_gym.robot import ARM_JOINTS, TORQUE_LIMITS
+
+    seeds = range(max(1, ctx.episodes // 2))
+    text = ["## Knob: \"till the end within limits\"\n",
+            _setting(f"knob at its nominal pose, 10 N m/rad, moving goal, {len(seeds)} seeds per row, direct "
+                     "episodes"),
+            "| success threshold (`turned_fraction`) | success | max knob angle (rad) | predicted | peak moment about "
+            "the axis (N m) | k theta (N m) | max torque ratio | joint | when |", "|" + "---|" * 9]
+    measured = {}
+    for frac in (0.95, 1.0, 1.05):
+        results, _ = _rollouts("KnobTurn-v0", "moving-goal", {**KNOB_NOMINAL, "stiffness": 10.0,
+                                                               "turned_fraction": frac}, seeds)
+        angle = max(float(np.max(r.trace["knob_max_angle"])) for r in results)
+        moment = max(float(np.max(np.abs(r.trace["knob_axis_moment"]))) for r in results)
+        worst = max(results, key=lambda r: r.max_torque_ratio)
+        i = int(np.argmax(worst.trace["max_torque_ratio"]))
+        j = int(np.argmax(np.abs(worst.trace["joint_torque"][i]) / TORQUE_LIMITS))
+        at_stop = np.flatnonzero(worst.trace["knob_angle"] >= 0.999 * 1.4)
+        when = (f"{_num(worst.trace['time'][i])} s, {_num(worst.trace['time'][i] - worst.trace['time'][at_stop[0]])} "
+                "s after the stop" if len(at_stop) else f"{_num(worst.trace['time'][i])} s")
+        text.append(f"| {frac:g} | {sum(r.is_success for r in results)}/{len(results)} | {_num(angle)} | "
+                    f"{_num(min(frac, 1.0) * 1.4)} | {_num(moment)} | {_num(10 * angle)} | "
+                    f"{_num(worst.max_torque_ratio)} | {ARM_JOINTS[j]} | {when} |")
+        measured[frac] = (angle, worst.max_torque_ratio, ARM_JOINTS[j])
+    stop, run_on = measured[1.0], measured[1.05]
+    text.append("\nThe 95 % threshold (1.33 rad) ends the episode before the stop. With success only at the stop "
+                f"(`turned_fraction=1`) the moving goal reaches it ({_num(stop[0])} rad) with a max torque ratio of "
+                f"{_num(stop[1])} ({stop[2]}): the knob's spring k theta = 14 N m lands on the wrist roll w2 (15 N m "
+                "peak, predicted ratio 14/15 = 0.933), so the stop itself is within the limits. Run on "
+                "(`turned_fraction=1.05`, never reached: the script runs to its own end), the script's next guiding "
+                "pose, 0.1 rad past the stop, is what senses it, and that step asks "
+                f"{_num(run_on[1])} x the peak of {run_on[2]}: w2 saturates, the \"higher torque\" of the thesis is "
+                "beyond the wrist's limit. \"Till the end within limits\" holds up to the stop, not through the "
+                "script's sensing of it.\n")
+    return "\n".join(text)
+
+
+ORIENTATION_EXPERIMENTS = (  # env id, nominal pose, thesis stiffness, (result column, scale, header) shown
+    ("ButtonPress-v0", BUTTON_NOMINAL, {"stiffness": 200.0},
+     ("button_travel", 1e3, "mean final travel (mm; moving goal: after release)")),
+    ("KnobTurn-v0", KNOB_NOMINAL, {"stiffness": 10.0}, ("knob_max_angle", 1.0, "mean max knob angle (rad)")),
+    ("DoorOpen-v0", DOOR_NOMINAL, {"stiffness": 10.0}, ("door_max_angle", 180 / math.pi, "mean max door angle (deg)")),
+)
+
+
+def _scaled_mean_table(results, summary, param: str, unit: str, column: tuple[str, float, str]) -> str:
+    key, scale, header = column
+    results = results.copy()
+    if key in results.columns:
+        results["_shown"] = scale * results[key].astype(float)
+    return _md_table(_with_mean(summary, results, param, "_shown", "_shown"), param, unit, {"_shown": header})
+
+
+def _orientation_section(ctx: ReportContext) -> str:
+    """Quaternion vs Euler (ZYX) orientation error, and the button tilted (item 6)."""
+    episodes = max(1, ctx.episodes // 2)
+    text = ["## Orientation error: unit quaternion vs Euler angles; the button tilted\n",
+            _setting(f"task at its nominal pose, the thesis's stiffness, {episodes} seeds per row (the Euler law runs "
+                     "on the numpy backend, ~8x slower)"),
+            "The thesis says it compares both parameterisations (§5.2.1) but runs its experiments with unit "
+            "quaternions (§5.2: \"to avoid the representation singularities\" of Euler angles) and shows no Euler "
+            "result. Here `orientation_error=\"euler\"` switches the law's orientation error to ZYX Euler angles "
+            "and its Jacobian to the analytical J_A = Abar J (:mod:`impedance_gym.controller`). Prediction: the same "
+            "outcomes, since these tasks stay far from the ZYX singularity (pitch ±90°) and for small errors both "
+            "errors are the rotation angle times K_P; where the orientation error is large (the knob's and the door's "
+            "stationary goals, turned 1.2 rad or 30° at once) the moments differ (the quaternion error's "
+            "2 sin(theta/2) against the Euler angles' theta) and the numbers move slightly. Statics for the "
+            "stationary goals: button 2.14 mm (K_P d/(K_P + k)), knob 1.125 rad (K_P,rot 1.2/(K_P,rot + k)).\n"]
+    for env_id, nominal, fixed, column in ORIENTATION_EXPERIMENTS:
+        res, summary = _sweep(env_id, "orientation_error", ("quaternion", "euler"),
+                              ctx.runs / f"orientation_{env_id.split('-')[0].lower()}", episodes, ctx.workers,
+                              ctx.progress, env_kwargs={**nominal, **fixed})
+        text.append(f"### {env_id}\n")
+        text.append(_scaled_mean_table(res, summary, "orientation_error", "mode", column) + "\n")
+    res_t, sum_t = _sweep("ButtonPress-v0", "button_tilt", (0.0, 0.2, 0.4), ctx.runs / "button_tilt", ctx.episodes,
+                          ctx.workers, ctx.progress, env_kwargs={**BUTTON_NOMINAL, "stiffness": 200.0})
+    text.append("### ButtonPress-v0 tilted (thesis §6: \"variations in ... orientations\")\n")
+    text.append(f"*{ctx.episodes} seeds per row, 200 N/m, quaternion error; `button_tilt`: the button axis tilted this "
+                "far from vertical, towards a heading drawn per seed; both policies turn the hand onto the sensed axis "
+                "and work along it.*\n")
+    text.append(_scaled_mean_table(res_t, sum_t, "button_tilt", "rad", ORIENTATION_EXPERIMENTS[0][3]))
+    stationary = res_t[res_t["policy"] == "stationary-goal"]
+    travel = [1e3 * float(stationary[np.isclose(stationary["button_tilt"].astype(float), t)]["button_travel"].mean())
+              for t in (0.0, 0.2, 0.4)]
+    text.append(f"\nPrediction: a tilt changes nothing along the axis (the cap is gravity-compensated, the goal moves "
+                f"along the axis), so the stationary goal stops at {_num(1e3 * KP * BUTTON_TRAVEL / (KP + 200))} mm at "
+                f"every tilt (measured {', '.join(_num(t) for t in travel)} mm at 0, 0.2, 0.4 rad) and the moving goal "
+                "presses at every tilt.\n")
+    return "\n".join(text)
+
 THESIS_TASKS = ("button", "knob", "door")  # the thesis's three (chapter 5): their own sections and time series
 
 
@@ -432,10 +720,15 @@ def report_sections() -> dict[str, tuple[str, Callable[[ReportContext], str]]]:
 
     sections: dict[str, tuple[str, Callable[[ReportContext], str]]] = {
         "button": ("ButtonPress-v0, thesis §5.2.1", _button_section),
+        "button_trials": ("ButtonPress-v0, the stationary-goal trials 1-3 of §5.2.1", _button_trials_section),
+        "button_torque": ("ButtonPress-v0, the moving goal at S1's torque limit", _button_torque_section),
+        "goal_clamp": ("ButtonPress-v0, the goal clamp's force cap", _goal_clamp_section),
         "knob": ("KnobTurn-v0, thesis §5.2.2", _knob_section),
+        "knob_till_end": ("KnobTurn-v0 turned to the end stop", _knob_till_end_section),
         "door": ("DoorOpen-v0, thesis §5.2.3", _door_section),
         "ft_noise": ("DoorOpen-v0 with F/T noise, thesis table 5.5", _ft_noise_section),
         "joint_noise": ("DoorOpen-v0 with joint-state noise", _joint_noise_section),
+        "orientation": ("button, knob, door: quaternion vs Euler error; the button tilted", _orientation_section),
     }
     for name, exp in demo_experiments().items():
         if exp.report is not None and name not in THESIS_TASKS and name not in sections:
