@@ -475,9 +475,9 @@ def _button_trials_section(ctx: ReportContext) -> str:
                     f"{_num(ratio.max())} |")
     t2, t3 = rows["2"], rows["3"]
     text.append(
-        f"\nTrial 1 fails as in the thesis (statics above; the maximum travel overshoots the static value while "
-        "the hand comes down, and its torque ratio near 1 is S1's gravity load on the way down, see the next "
-        "section). Trial 2 succeeds here as in the thesis "
+        f"\nTrial 1 fails as in the thesis (statics above; the maximum travel overshoots the static value as "
+        "the hand comes down, and its torque ratio near 1 is S1 at the first contact with the cap, on top of S1's "
+        "gravity load, as in the next section). Trial 2 succeeds here as in the thesis "
         f"({t2['wins']}/{t2['n']}), but by slamming: the goal 5.5 cm away pulls the hand onto the end stop, the "
         f"impact reaches {_num(t2['peak'].min())}-{_num(t2['peak'].max())} N and the commanded torques "
         f"{_num(t2['ratio'].min())}-{_num(t2['ratio'].max())} x their limits"
@@ -488,8 +488,8 @@ def _button_trials_section(ctx: ReportContext) -> str:
         f"{_num(KP * (BUTTON_TRAVEL + BUTTON_BEYOND))} N at first contact and {_num(KP * BUTTON_BEYOND)} N at the end "
         f"stop, against the spring's {_num(400 * BUTTON_TRAVEL)} N there; a goal 5 cm beyond presses every button "
         f"up to k = K_P 50 mm / 5 mm = {_num(KP * BUTTON_BEYOND / BUTTON_TRAVEL)} N/m. A failure at 400 N/m cannot "
-        "come from this setup's statics; the thesis gives nothing else (no force limit, no torque saturation in its "
-        "trial) that would explain it.\n")
+        "come from this setup's statics, and the thesis's text names no other cause (no force limit, no torque "
+        "limit for this trial).\n")
     return "\n".join(text)
 
 
@@ -558,7 +558,7 @@ def _goal_clamp_section(ctx: ReportContext) -> str:
     from impedance_gym.tasks.button import TASK_BOX
 
     box_bottom = float(TASK_BOX[0][2])  # m: the lowest goal z ButtonPress-v0's task box allows
-    seeds = range(max(1, ctx.episodes // 2))
+    seeds = range(ctx.episodes)
     ks = (800.0, 1600.0, 3200.0, 6400.0)
     text = ["## Button: where \"whatever the stiffness\" ends (the goal clamp)\n",
             _setting(f"button at its nominal pose, moving goal, {len(seeds)} seeds per row, direct episodes"),
@@ -606,7 +606,7 @@ def _knob_till_end_section(ctx: ReportContext) -> str:
     """The knob turned till the end stop, past the 95 % success threshold (item 3)."""
     from impedance_gym.robot import ARM_JOINTS, TORQUE_LIMITS
 
-    seeds = range(max(1, ctx.episodes // 2))
+    seeds = range(ctx.episodes)
     text = ["## Knob: \"till the end within limits\"\n",
             _setting(f"knob at its nominal pose, 10 N m/rad, moving goal, {len(seeds)} seeds per row, direct "
                      "episodes"),
@@ -659,10 +659,10 @@ def _scaled_mean_table(results, summary, param: str, unit: str, column: tuple[st
 
 def _orientation_section(ctx: ReportContext) -> str:
     """Quaternion vs Euler (ZYX) orientation error, and the button tilted (item 6)."""
-    episodes = max(1, ctx.episodes // 2)
+    episodes = ctx.episodes
     text = ["## Orientation error: unit quaternion vs Euler angles; the button tilted\n",
             _setting(f"task at its nominal pose, the thesis's stiffness, {episodes} seeds per row (the Euler law runs "
-                     "on the numpy backend, ~8x slower)"),
+                     "on the numpy backend, ~8x slower than the numba one)"),
             "The thesis says it compares both parameterisations (§5.2.1) but runs its experiments with unit "
             "quaternions (§5.2: \"to avoid the representation singularities\" of Euler angles) and shows no Euler "
             "result. Here `orientation_error=\"euler\"` switches the law's orientation error to ZYX Euler angles "
@@ -681,7 +681,7 @@ def _orientation_section(ctx: ReportContext) -> str:
     res_t, sum_t = _sweep("ButtonPress-v0", "button_tilt", (0.0, 0.2, 0.4), ctx.runs / "button_tilt", ctx.episodes,
                           ctx.workers, ctx.progress, env_kwargs={**BUTTON_NOMINAL, "stiffness": 200.0})
     text.append("### ButtonPress-v0 tilted (thesis §6: \"variations in ... orientations\")\n")
-    text.append(f"*{ctx.episodes} seeds per row, 200 N/m, quaternion error; `button_tilt`: the button axis tilted this "
+    text.append("*200 N/m, quaternion error; `button_tilt`: the button axis tilted this "
                 "far from vertical, towards a heading drawn per seed; both policies turn the hand onto the sensed axis "
                 "and work along it.*\n")
     text.append(_scaled_mean_table(res_t, sum_t, "button_tilt", "rad", ORIENTATION_EXPERIMENTS[0][3]))
