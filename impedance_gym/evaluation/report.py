@@ -452,12 +452,17 @@ def _button_trials_section(ctx: ReportContext) -> str:
             "cap top); the spring takes k x. Trial 1 stops where K_P (d - x) = k x, x = K_P d / (K_P + k); with "
             "d = 55 mm the push at the end stop, K_P (d - 5 mm), is the force the end stop must take beside k 5 mm.\n",
             "| trial | k (N/m) | goal depth d (mm) | success | max travel (mm) | predicted | push at the end stop "
-            "K_P (d - 5 mm) vs spring k 5 mm (N) | mean peak force (N) | max peak force (N) | mean max torque ratio "
-            "| max torque ratio |", "|" + "---|" * 11]
+            "K_P (d - 5 mm) vs spring k 5 mm (N) | hand speed at first contact (m/s) | mean peak force (N) | max peak "
+            "force (N) | mean max torque ratio | max torque ratio |", "|" + "---|" * 12]
     rows = {}
     for label, k, policy, beyond in trials:
-        results, _ = _rollouts("ButtonPress-v0", policy, {**BUTTON_NOMINAL, "stiffness": k}, seeds)
+        results, task = _rollouts("ButtonPress-v0", policy, {**BUTTON_NOMINAL, "stiffness": k}, seeds)
         d = BUTTON_TRAVEL + beyond
+        speeds = []
+        for r in results:  # the hand's speed along the axis over the env step before it first passes the cap top
+            along = (r.trace["hand_pos"] - task.button_top) @ task.button_axis
+            c = int(np.argmax(along > 0.0))
+            speeds.append((along[c - 1] - along[c - 2]) / (r.trace["time"][c - 1] - r.trace["time"][c - 2]))
         travel = np.array([float(np.max(r.trace["button_max_travel"])) for r in results])
         final = np.array([float(r.trace["button_travel"][-1]) for r in results])
         peak = np.array([r.peak_force for r in results])
@@ -465,20 +470,23 @@ def _button_trials_section(ctx: ReportContext) -> str:
         wins = sum(r.is_success for r in results)
         if beyond:
             predicted = "end stop reached (5 mm), pressed"
-            statics = f"{_num(KP * (d - BUTTON_TRAVEL))} vs {_num(k * BUTTON_TRAVEL)}"
+            statics = (f"{_num(KP * (d - BUTTON_TRAVEL))} vs {_num(k * BUTTON_TRAVEL)} (the stop takes "
+                       f"{_num(KP * (d - BUTTON_TRAVEL) - k * BUTTON_TRAVEL)})")
         else:
             predicted = f"stops at {_num(1e3 * KP * d / (KP + k))} (final: {_num(1e3 * final.mean())})"
             statics = "— (the goal is at the end stop: the push there is 0)"
         rows[label] = {"wins": wins, "n": len(results), "travel": travel, "peak": peak, "ratio": ratio, "k": k}
         text.append(f"| {label} | {k:g} | {1e3 * d:g} | {wins}/{len(results)} | {_num(1e3 * travel.mean())} | "
-                    f"{predicted} | {statics} | {_num(peak.mean())} | {_num(peak.max())} | {_num(ratio.mean())} | "
-                    f"{_num(ratio.max())} |")
+                    f"{predicted} | {statics} | {_num(np.mean(speeds))} | {_num(peak.mean())} | {_num(peak.max())} | "
+                    f"{_num(ratio.mean())} | {_num(ratio.max())} |")
     t2, t3 = rows["2"], rows["3"]
     text.append(
         f"\nTrial 1 fails as in the thesis (statics above; the maximum travel overshoots the static value as "
         "the hand comes down, and its torque ratio near 1 is S1 at the first contact with the cap, on top of S1's "
         "gravity load, as in the next section). Trial 2 succeeds here as in the thesis "
-        f"({t2['wins']}/{t2['n']}), but by slamming: the goal 5.5 cm away pulls the hand onto the end stop, the "
+        f"({t2['wins']}/{t2['n']}), but by slamming: x_d, moved to its place at the scripts' goal speed "
+        "(4 mm per env step, 0.2 m/s), stays ahead of the hand all the way down, so the hand meets the cap at that "
+        "speed and crosses the 5 mm travel within about one env step onto the end stop; the "
         f"impact reaches {_num(t2['peak'].min())}-{_num(t2['peak'].max())} N and the commanded torques "
         f"{_num(t2['ratio'].min())}-{_num(t2['ratio'].max())} x their limits"
         f". **Trial 3 disagrees with the thesis:** the thesis says the hand does not reach the end of a "
