@@ -39,6 +39,10 @@ def test_goal_5_cm_beyond_the_end_presses_and_retracts(stiffness):
     assert float(np.max(result.trace["button_max_travel"])) >= 0.95 * TRAVEL
     assert result.trace["button_travel"][-1] <= 0.2 * TRAVEL
     assert result.peak_force > 10 * KP * 0.05  # a slam onto the end stop, not the static 7.5 N push
+    # the cause: x_d stays ahead of the hand, which meets the cap at the scripts' goal speed, 4 mm per 20 ms step
+    along = (result.trace["hand_pos"] - u.task.button_top) @ u.task.button_axis
+    c = int(np.argmax(along > 0.0))
+    assert (along[c - 1] - along[c - 2]) / 0.02 == pytest.approx(pol.goal_speed / 0.02, rel=0.05)
 
 
 def test_the_default_stationary_goal_is_still_trial_1_and_its_depth_is_settable():
