@@ -76,19 +76,25 @@ def test_soft_button_torque_peak_is_s1_at_the_end_stop_on_top_of_its_gravity_loa
         steps = []
         while True:
             obs, _, terminated, truncated, info = env.step(pol(obs, info))
+            gain, inertia = report._force_feedback_gain(u)
             steps.append((info["max_torque_ratio"], info["button_travel"], abs(u.sim.data.qfrc_bias[S1]),
-                          np.abs(info["joint_torque"]) / TORQUE_LIMITS))
+                          np.abs(info["joint_torque"]) / TORQUE_LIMITS, info["peak_force"],
+                          abs(gain[S1, :3] @ u.task.button_axis), inertia))
             if terminated or truncated:
                 break
     finally:
         env.close()
     assert info["is_success"]
     i = int(np.argmax([s[0] for s in steps]))
-    ratio, travel, _, per_joint = steps[i]
+    ratio, travel, _, per_joint, peak, _, _ = steps[i]
     assert ratio > 1.0 and int(np.argmax(per_joint)) == S1
     assert travel >= 0.98 * TRAVEL  # the step the cap reaches the end of travel
-    assert steps[i - 1][2] / TORQUE_LIMITS[S1] > 0.75  # S1's gravity (bias) load just before: most of the limit
+    gravity = steps[i - 1][2]
+    assert gravity / TORQUE_LIMITS[S1] > 0.75  # S1's gravity (bias) load just before: most of the limit
     assert sum(s[0] > 1.0 for s in steps) <= 2  # a transient, not a sustained excess
+    # the rest is the impact's force fed back through Lambda / M_d: Lambda (~9 kg) >> M_d = 1 kg
+    assert steps[i - 1][6] > 5.0 and peak > steps[i - 1][4]  # the episode's peak force is this step's
+    assert ratio * TORQUE_LIMITS[S1] - gravity == pytest.approx(steps[i - 1][5] * peak, rel=0.15)
 
 
 # -- item 7: the goal clamp -------------------------------------------------------------------------------------

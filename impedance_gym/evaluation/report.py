@@ -501,6 +501,26 @@ def _button_trials_section(ctx: ReportContext) -> str:
     return "\n".join(text)
 
 
+def _force_feedback_gain(u) -> tuple[np.ndarray, float]:
+    """``(G, Lambda)`` at the current state: the law's torque per unit measured wrench, G = J^T - B J^+ M_d^-1
+    (7 x 6; from u = B y + ... + J^T h with y = J^+ M_d^-1 (... - h)), and the task-space inertia along the button
+    axis, Lambda = (a^T (J B^-1 J^T)^-1 a) for the unit axis a (kg)."""
+    import mujoco
+
+    m, d, ctrl = u.sim.model, u.sim.data, u.sim.controller
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, u.sim.arm.ee_site)
+    jac = np.vstack([jp, jr])[:, :7]
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    mass = full[:7, :7]
+    pinv = jac.T @ np.linalg.inv(jac @ jac.T + ctrl.pinv_damping2 * np.eye(6))
+    gain = jac.T - mass @ pinv / np.asarray(ctrl.gains.md, dtype=float)[None, :]
+    axis = u.task.button_axis
+    inertia = float(axis @ np.linalg.inv(jac @ np.linalg.solve(mass, jac.T))[:3, :3] @ axis)
+    return gain, inertia
+
+
 def _button_torque_section(ctx: ReportContext) -> str:
     """Which joint passes its torque limit when the moving goal presses a soft button, and when (item 8)."""
     from impedance_gym.evaluation.episodes import make_env_and_policy
@@ -508,9 +528,17 @@ def _button_torque_section(ctx: ReportContext) -> str:
 
     text = ["## Button: the moving goal at the torque limits on a soft button\n",
             _setting("button at its nominal pose, moving goal, seed 0"),
+            "Per row: the env step of the episode's largest commanded torque ratio, the joint, what the press was "
+            "doing then, and the torque step against the force-feedback prediction: the law feeds the measured "
+            "wrench h back as tau_h = (J^T - B J^+ M_d^-1) h, i.e. through the arm's task-space inertia Lambda "
+            "(about 9 kg along the button axis) against M_d = 1 kg, so a contact force step dF along the axis "
+            "moves the joint's torque by g dF with g = [J^T - B J^+ M_d^-1]_joint a.\n",
             "| k (N/m) | max torque ratio | joint | env step (s) | phase | travel then (mm) | hand speed along the "
-            "axis before (cm/s) | predicted impact speed (K_P lambda - k x)/K_D (cm/s) | joint's gravity load "
-            "(N m, ratio) | force step at the impact (N) |", "|" + "---|" * 10]
+            "axis before (cm/s) | predicted approach speed (K_P lambda - k x)/K_D (cm/s) | joint's gravity load "
+            "before (N m, ratio) | peak contact force in the step (N) | Lambda along the axis (kg) | g (N m/N) | "
+            "torque step: measured (ratio x limit - gravity load) | predicted g x peak force (N m) |",
+            "|" + "---|" * 14]
+    gravity_share = math.nan
     for k in (50.0, 200.0, 800.0):
         env, pol = make_env_and_policy("ButtonPress-v0", "moving-goal", {**REPORT_ENV_KWARGS, **BUTTON_NOMINAL,
                                                                           "stiffness": k})
@@ -523,24 +551,30 @@ def _button_torque_section(ctx: ReportContext) -> str:
                 phase, lam = pol.phase, getattr(pol, "lam", math.nan)
                 obs, _, terminated, truncated, info = env.step(action)
                 s = float((info["ee_pose"][:3, 3] - u.task.button_top) @ u.task.button_axis)
-                gravity = np.array(u.sim.data.qfrc_bias[:7])  # at low speed: the gravity load
+                gravity = np.array(u.sim.data.qfrc_bias[:7])  # at these speeds: the gravity load
+                gain, inertia = _force_feedback_gain(u)
                 rows.append((float(info["max_torque_ratio"]), np.abs(info["joint_torque"]) / TORQUE_LIMITS, phase,
                              float(info["time"]), s, lam, float(info["button_travel"]), gravity,
-                             float(np.linalg.norm(info["ee_wrench"][:3]))))
+                             float(info["peak_force"]), gain, inertia))
                 if terminated or truncated:
                     break
         finally:
             env.close()
         i = int(np.argmax([r[0] for r in rows]))
-        ratio, per_joint, phase, t, s, lam, travel, gravity, _ = rows[i]
+        ratio, per_joint, phase, t, s, lam, travel, gravity, peak, _, _ = rows[i]
+        before = rows[i - 1]
         j = int(np.argmax(per_joint))
-        v = (rows[i - 1][4] - rows[i - 3][4]) / 0.04 if i >= 3 else math.nan
-        predicted_v = (KP * lam - k * rows[i - 1][6]) / 22.5
-        grav = abs(float(rows[i - 1][7][j]))
+        v = (before[4] - rows[i - 3][4]) / 0.04 if i >= 3 else math.nan
+        predicted_v = (KP * lam - k * before[6]) / 22.5
+        grav = abs(float(before[7][j]))
         gravity_share = grav / TORQUE_LIMITS[j]
+        # the step's peak contact force: the running episode maximum, where this step raised it
+        step_peak = peak if peak > before[8] else math.nan
+        g = abs(float(before[9][j, :3] @ u.task.button_axis))
         text.append(f"| {k:g} | {_num(ratio)} | {ARM_JOINTS[j]} | {_num(t)} | {phase} | {_num(1e3 * travel)} | "
-                    f"{_num(100 * v)} | {_num(100 * predicted_v)} | {_num(grav)} ({_num(grav / TORQUE_LIMITS[j])}) | "
-                    f"{_num(rows[i][8] - rows[i - 1][8])} |")
+                    f"{_num(100 * v)} | {_num(100 * predicted_v)} | {_num(grav)} ({_num(gravity_share)}) | "
+                    f"{_num(step_peak)} | {_num(before[10])} | {_num(g)} | {_num(ratio * TORQUE_LIMITS[j] - grav)} | "
+                    f"{_num(g * step_peak)} |")
     lam_ratio = {}
     for lam in (0.002, 0.003, 0.005):
         results, _ = _rollouts("ButtonPress-v0", "moving-goal", {**BUTTON_NOMINAL, "stiffness": 50.0}, (0,),
@@ -549,15 +583,18 @@ def _button_torque_section(ctx: ReportContext) -> str:
     text.append(
         "\nThe limit passed is the shoulder joint S1's (50 N m), and only in the env step in which the cap reaches "
         "the end of travel (phase 2, travel 5 mm; on the stiff 800 N/m button the peak stays below 1 and falls "
-        f"elsewhere). S1 carries the arm's gravity load throughout (the bias torque above, {_num(gravity_share)} of "
-        "its limit: the real Baxter's S1 gravity-assist spring is not modelled), so about 9 N m are left; the "
-        "end-stop impact at the approach speed the press goal sets, v = (K_P lambda - k x)/K_D (measured beside it: "
-        "faster on a soft button, whose spring brakes less), takes the rest for that one step, and the applied "
-        "torque is clipped at the limit there. It is not the press goal raised too fast: starting lambda at 2, 3 or "
-        "5 mm gives a peak ratio of " + ", ".join(_num(lam_ratio[v]) for v in (0.002, 0.003, 0.005))
+        "where the press starts, with no end-stop impact). S1 carries the arm's gravity load throughout "
+        f"({_num(gravity_share)} of its limit: the real Baxter's S1 gravity-assist spring is not modelled), so "
+        "about 9 N m are left. The hand comes onto the end stop at the approach speed the press goal sets, "
+        "v = (K_P lambda - k x)/K_D (faster on a soft button, whose spring brakes less); the stop halts it within "
+        "the step, the contact force jumps, and the force feedback, amplified by Lambda/M_d, puts g x that force "
+        "on S1 for that step (measured and predicted torque steps beside each other above); the applied torque is "
+        "clipped at the limit there. It is not the press goal raised too fast: starting lambda at 2, 3 or 5 mm "
+        "gives a peak ratio of " + ", ".join(_num(lam_ratio[v]) for v in (0.002, 0.003, 0.005))
         + " at 50 N/m (seed 0), no trend, since the impact speed depends on where the last raise fell. It is S1's "
-        "gravity margin meeting an end-stop impact; the policy's torque check (0.95) cannot act on a one-step "
-        "transient, and the policy is left as it is.\n")
+        "gravity margin meeting an end-stop impact through the law's force feedback (M_d = 1 kg below the arm's "
+        "task-space inertia); the policy's torque check (0.95) cannot act on a one-step transient, and the policy "
+        "is left as it is.\n")
     return "\n".join(text)
 
 
