@@ -99,7 +99,7 @@ def test_soft_button_torque_peak_is_s1_at_the_end_stop_on_top_of_its_gravity_loa
 
 # -- item 7: the goal clamp -------------------------------------------------------------------------------------
 def _relaxed(pol):
-    pol.stall_ratio = 0.004  # the end-of-travel test off (it reads k > 19 K_P as the end stop)
+    pol.stall_ratio = 0.004  # the end-of-travel test off (it reads k > 20 K_P as the end stop)
 
 
 @pytest.mark.parametrize("offset", [0.1, 0.05])
@@ -113,9 +113,10 @@ def test_the_goal_clamp_caps_the_push_at_kp_times_the_offset(offset):
 
 
 def test_the_default_moving_goal_gives_up_by_its_stall_test_on_a_very_stiff_button():
-    """After a raise the hand advances K_P/(K_P + k) of it: 4.5 % < 5 % at 3200 N/m reads as the end stop."""
+    """x_d = x_ep + lambda a pushes K_P lambda: a raise moves the hand K_P/k of it, 4.7 % < 5 % at 3200 N/m, which
+    reads as the end stop."""
     result, _, pol = episode("ButtonPress-v0", "moving-goal", stiffness=3200.0, **NOMINAL)
-    assert KP / (KP + 3200.0) < pol.stall_ratio
+    assert KP / 3200.0 < pol.stall_ratio < KP / 1600.0
     assert not result.is_success and pol.phase == 3
     assert float(np.max(result.trace["button_max_travel"])) < 0.2 * TRAVEL
 

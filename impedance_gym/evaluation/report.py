@@ -610,10 +610,10 @@ def _goal_clamp_section(ctx: ReportContext) -> str:
             "x_d is kept within `max_goal_offset` (0.10 m) of the hand and inside the task box (z >= "
             f"{box_bottom:g} m, m = 0.108 m below the cap top), so the goal pushes at most K_P max_goal_offset = "
             "15 N (and at most K_P (m - x) at travel x): a button needing k 5 mm more than that stops at "
-            "x = K_P offset / k (or K_P m/(K_P + k)). The moving goal's own end-of-travel test (after a raise the "
-            "hand advances K_P/(K_P + k) of it; below 5 % the end stop is sensed, i.e. for k > 19 K_P = 2850 N/m) "
-            "stops it earlier; rows marked 'stall test 0.4 %' relax that test (and allow 600 env steps, the raises "
-            "of 3 mm take that long) so that the clamp shows alone.\n",
+            "x = K_P offset / k (or K_P m/(K_P + k)). The moving goal's own end-of-travel test (x_d = x_ep + lambda a "
+            "pushes K_P lambda, so a raise moves the hand K_P/k of it; below 5 % the end stop is sensed, i.e. for "
+            "k > 20 K_P = 3000 N/m) stops it earlier; rows marked 'stall test 0.4 %' relax that test (and allow "
+            "600 env steps, the raises of 3 mm take that long) so that the clamp shows alone.\n",
             "| k (N/m) | policy setting | max_goal_offset (m) | success | max travel (mm) | predicted min(5 mm, "
             "K_P offset/k, K_P m/(K_P + k)) (mm) | max goal lead (m) | mean peak force (N) | max torque ratio |",
             "|" + "---|" * 9]
