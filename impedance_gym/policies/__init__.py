@@ -2,7 +2,9 @@
 
 Each task registers its policies (``register_task(..., policies=...)``): a ``stationary-goal`` policy (x_d
 placed once at the task's end pose, thesis trial 1) and a ``moving-goal`` policy (the thesis's moving
-desired pose). They read only the observation and the robot's own commanded torques
+desired pose); ButtonPress-v0 adds ``stationary-goal-beyond`` (thesis §5.2.1 trials 2-3: x_d 5 cm beyond the
+end of travel, retracted on reaching it), outside :data:`POLICY_NAMES`, the names every task has. They read
+only the observation and the robot's own commanded torques
 (``info["max_torque_ratio"]``), never the environment's stiffness, and notice a new episode by themselves.
 """
 
