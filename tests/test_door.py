@@ -14,7 +14,7 @@ import impedance_gym  # noqa: F401
 from impedance_gym import se3
 from impedance_gym.observations import OBS
 from impedance_gym.policies import make_policy
-from impedance_gym.policies.door import DoorObservation, guiding_poses, rotate_about_axis
+from impedance_gym.policies.door import UNCLAMPED, DoorObservation, guiding_poses, rotate_about_axis
 from impedance_gym.tasks.door import DOOR_OBS, KNOB_RADIUS
 
 TARGET = math.radians(30.0)
@@ -147,6 +147,60 @@ def test_the_default_force_limit_ends_the_stationary_goal_episode():
     assert rewards[-1] == pytest.approx(info["reward_shaping"] - info["reward_ctrl"] - info["reward_arc"], abs=1e-12)
     moving, _ = run("moving-goal", stiffness=10.0)
     assert moving["is_success"] and not moving["force_limit_exceeded"] and moving["peak_force"] < 50.0
+
+
+# -- the success rule: at the target and held, within the torque limits --------------------------------------
+def _episode_angles(policy_name: str, **env_kwargs):
+    """One nominal-pose episode (seed 0, no force limit): per env step (door angle, is_success, saturated)."""
+    env = make(door_pos_range=(0, 0, 0), max_force=None, **env_kwargs)
+    policy = make_policy(policy_name, env)
+    obs, info = env.reset(seed=0)
+    steps = []
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        steps.append((info["door_angle"], info["is_success"], info["torque_saturated"], info["hold_elapsed"]))
+        if terminated or truncated:
+            env.close()
+            return steps, terminated
+
+
+def test_a_door_that_crosses_the_target_and_falls_back_does_not_succeed():
+    """The truly stationary goal (x_d written once at the final knob pose, clamp off) overshoots the target and
+    settles short of it: the v0 single-crossing rule (hold_time=0) counts the crossing, the held rule does not."""
+    steps, terminated = _episode_angles("stationary-goal-once", **UNCLAMPED)
+    angles = np.array([s[0] for s in steps])
+    assert angles.max() > TARGET  # it crosses ...
+    assert angles[-1] < TARGET - math.radians(1.0)  # ... and falls back to rest about 1.3 deg short
+    assert not terminated and not any(s[1] for s in steps) and len(steps) == 500
+    crossing, _ = _episode_angles("stationary-goal-once", hold_time=0.0, **UNCLAMPED)
+    assert crossing[-1][1] and crossing[-1][0] >= TARGET and len(crossing) < 100  # old rule: a success at once
+
+
+def test_a_door_held_at_the_target_within_the_torque_limits_succeeds_after_hold_time():
+    steps, terminated = _episode_angles("moving-goal")
+    assert terminated and steps[-1][1] and not any(s[1] for s in steps[:-1])
+    # the last 26 env steps (0.5 s at 50 Hz, both ends) at the target, unsaturated; the one before not at it
+    held = steps[-26:]
+    assert all(a >= TARGET and not sat for a, _, sat, _ in held)
+    assert steps[-27][0] < TARGET
+    assert steps[-1][3] == pytest.approx(0.5, abs=1e-9)
+    single, _ = _episode_angles("moving-goal", hold_time=0.0)
+    assert len(steps) == len(single) + 25  # the same run, ended 25 steps (0.5 s) after the crossing
+
+
+def test_torque_saturation_restarts_the_hold():
+    env = make(door_pos_range=(0, 0, 0), hold_time=10.0)  # never long enough: the episode runs on
+    obs, info, policy = grasp(env)
+    for _ in range(300):
+        obs, _, terminated, _, info = env.step(policy(obs, info))
+    assert not terminated and info["hold_elapsed"] > 0.5  # held at the target since the crossing
+    u = env.unwrapped
+    u.sim.step_saturated = True  # a physics step of this env step commanded a torque beyond its peak
+    _, task_info = u.task.evaluate()
+    assert task_info["hold_elapsed"] == 0.0 and not task_info["is_success"]
+    u.sim.step_saturated = False
+    _, task_info = u.task.evaluate()
+    assert task_info["hold_elapsed"] == 0.0  # the hold starts again now
 
 
 def test_moving_goal_with_sensor_noise():

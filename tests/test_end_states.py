@@ -30,8 +30,14 @@ def _case_id(case: dict) -> str:
 def test_scripted_episode_ends_in_the_recorded_state(case):
     if case["backend"] == "numba" and not HAVE_NUMBA:
         pytest.skip("numba not installed")
+    kwargs = dict(case["kwargs"])
+    if case["env_id"] == "DoorOpen-v0":
+        # recorded under the v0 success rule (one env step at the target while grasped ends the episode); the
+        # default now asks for the target held 0.5 s within the torque limits, so the moving-goal episodes run
+        # longer. hold_time=0 is the old rule: the same episodes, to the same end state.
+        kwargs["hold_time"] = 0.0
     env = gym.make(case["env_id"], action_mode=case["action_mode"], controller_backend=case["backend"],
-                   **case["kwargs"])  # fmt: skip
+                   **kwargs)  # fmt: skip
     policy = make_policy(case["policy"], env)
     obs, info = env.reset(seed=case["seed"])
     steps, episode_return = 0, 0.0

@@ -121,6 +121,31 @@ class StationaryGoalPolicy(_DoorPolicy):
         return self.action_towards(ob, self.final[:3, 3], self.final[:3, :3])
 
 
+class StationaryGoalOncePolicy(StationaryGoalPolicy):
+    """The truly stationary goal (thesis §5.2.3 as the thesis set it up): x_d written ONCE, right after the
+    grasp, at the final knob pose through the env's ``set_goal`` and then left alone (zero goal motion).
+
+    Unlike ``stationary-goal`` it does not ramp x_d along the chord at the scripts' 4 mm/step. ``set_goal`` and
+    every later action keep x_d within the env's ``max_goal_offset`` / ``max_goal_angle`` of the hand, so the
+    goal is stationary only when those do not bind: the final pose lies about 0.36 m and 0.52 rad from the hand
+    at the grasp, so run it with e.g. ``max_goal_offset=1.0, max_goal_angle=pi`` (:data:`UNCLAMPED`; the report
+    does). With the default clamp (0.10 m, 0.5 rad) x_d is clamped toward the hand at every step: a
+    ramp again, of another shape."""
+
+    name = "stationary-goal-once"
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        self._env = env.unwrapped  # only for set_goal, once per episode
+
+    def begin_opening(self, ob: DoorObservation) -> None:
+        super().begin_opening(ob)
+        self._env.set_goal(self.final[:3, 3], self.final[:3, :3])
+
+
+UNCLAMPED = {"max_goal_offset": 1.0, "max_goal_angle": float(np.pi)}  # env kwargs: the goal clamp never binds
+
+
 class MovingGoalPolicy(_DoorPolicy):
     name = "moving-goal"
     guide_spacing = 0.04  # rad of door angle between guiding poses (2.8 cm of knob travel)
@@ -187,4 +212,5 @@ class MovingGoalPolicy(_DoorPolicy):
         self.hold = None
 
 
-POLICIES = {"moving-goal": MovingGoalPolicy, "stationary-goal": StationaryGoalPolicy}
+POLICIES = {"moving-goal": MovingGoalPolicy, "stationary-goal": StationaryGoalPolicy,
+            "stationary-goal-once": StationaryGoalOncePolicy}

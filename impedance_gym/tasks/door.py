@@ -93,8 +93,15 @@ class DoorOpenTask(Task):
     else 0.
 
     ## Success (``info["is_success"]``)
-    The door angle is at least ``target_angle`` while the hand holds the knob (``info["grasped"]``).
-    The episode terminates on success. ``info`` also reports ``door_angle`` (rad), ``hinge_torque``
+    At the target and held, within the torque limits (thesis §5.2.3): the door angle is at least
+    ``target_angle`` while the hand holds the knob (``info["grasped"]``), with no joint torque saturated
+    (``info["torque_saturated"]``: no commanded torque beyond its peak at any physics step of the env step),
+    at every env step (50 Hz) for ``hold_time`` s (default 0.5 s) without a break; a step that breaks any
+    of the three starts the hold again. Success is the env step at which the hold has lasted ``hold_time``
+    (``info["hold_elapsed"]``: s of the current hold, 0 outside one). ``hold_time=0`` is the v0 rule, a
+    single crossing: success at the first env step with the door at the target while grasped, torques
+    unchecked (a door that overshoots past the target and falls back, or gets there only with saturated
+    torques, passes it). The episode terminates on success. ``info`` also reports ``door_angle`` (rad), ``hinge_torque``
     (N m: the hinge spring plus damper torque, positive when it resists opening; static: ``k * angle``),
     ``arc_deviation`` (m: distance of the probe tip from the ideal knob arc, the circle of radius 0.70 m
     about the hinge axis at knob height) and ``arc_deviation_max`` (its maximum over the env steps while
@@ -121,11 +128,15 @@ class DoorOpenTask(Task):
     | ``target_angle`` | 0.5236 | success angle, rad (30 degrees; 0 < target <= 1.0) |
     | ``door_pos_range`` | (0.02, 0.02, 0.0) | half-widths (m) of the uniform offset of the hinge |
     | ``door_yaw_range`` | 0.0 | max yaw (rad, <= 0.2) of the door about its hinge axis, uniform |
+    | ``hold_time`` | 0.5 | s at the target, grasped, unsaturated, for success (0: the v0 single crossing) |
     {common argument rows}
 
     ## Version History
     * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
-      ``stiffness`` must be > 0; booleans and strings are refused as numbers.)
+      ``stiffness`` must be > 0; booleans and strings are refused as numbers. Success now means at the target
+      and held for ``hold_time`` = 0.5 s within the torque limits; before, one env step at the target while
+      grasped was enough, and ``hold_time=0`` restores that rule: with a truly stationary goal the door
+      overshoots the target and settles short of it, which the old rule counted as a success.)
     """
 
     scene_file = "door_open.xml"
@@ -145,6 +156,7 @@ class DoorOpenTask(Task):
         target_angle: float = math.radians(30.0),
         door_pos_range: tuple[float, float, float] = (0.02, 0.02, 0.0),
         door_yaw_range: float = 0.0,
+        hold_time: float = 0.5,
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
@@ -152,9 +164,11 @@ class DoorOpenTask(Task):
         self.target_angle = check_nonnegative("target_angle", target_angle, positive=True, upper=1.0)
         self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
         self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
+        self.hold_time = check_nonnegative("hold_time", hold_time, upper=10.0)
         self.spring = SpringJoint("door_hinge", self.stiffness_range, self.hinge_damping, HINGE_RANGE,
                                   frictionloss=self.friction, spring_ref=0.0)  # fmt: skip
         self.arc_deviation_max = 0.0
+        self._hold_start: float | None = None  # simulated time (s) the current hold began, None outside one
 
     def bind(self, sim) -> None:
         super().bind(sim)
@@ -227,6 +241,7 @@ class DoorOpenTask(Task):
             m.body_quat[body] = _yaw_quat(yaw)
         self._place_door(pos, yaw)
         self.arc_deviation_max = 0.0
+        self._hold_start = None
         return {"env_stiffness": self.env_stiffness, **self._geometry_info()}
 
     def _geometry_info(self) -> dict[str, Any]:
@@ -254,7 +269,18 @@ class DoorOpenTask(Task):
 
     def evaluate(self) -> tuple[dict[str, float], dict[str, Any]]:
         angle = self.door_angle
-        success = self.grasped and angle >= self.target_angle
+        at_target = self.grasped and angle >= self.target_angle
+        if self.hold_time == 0.0:  # v0: a single crossing, torques unchecked
+            success, elapsed = at_target, 0.0
+        else:
+            now = float(self.sim.data.time)
+            if at_target and not self.sim.step_saturated:
+                if self._hold_start is None:
+                    self._hold_start = now
+                elapsed = now - self._hold_start
+            else:
+                self._hold_start, elapsed = None, 0.0
+            success = elapsed >= self.hold_time - 1e-9
         deviation = self.arc_deviation
         if self.grasped:
             self.arc_deviation_max = max(self.arc_deviation_max, deviation)
@@ -264,6 +290,7 @@ class DoorOpenTask(Task):
             "env_stiffness": self.env_stiffness,
             "door_angle": angle,
             "door_max_angle": self.max_door_angle,
+            "hold_elapsed": elapsed,
             "hinge_torque": self.hinge_torque,
             "arc_deviation": deviation,
             "arc_deviation_max": self.arc_deviation_max,
