@@ -176,6 +176,17 @@ def test_a_door_that_crosses_the_target_and_falls_back_does_not_succeed():
     assert crossing[-1][1] and crossing[-1][0] >= TARGET and len(crossing) < 100  # old rule: a success at once
 
 
+def test_the_truly_stationary_goal_settles_where_the_statics_predict():
+    """x_d written once at the final knob pose: at rest k theta = K_P r^2 sin d + 2 K_P sin(d/2), d = target - theta
+    (report.door_rest_angle: 28.7 deg at 10 N m/rad), 1.3 deg short of the target."""
+    from impedance_gym.evaluation.report import door_rest_angle
+
+    steps, _ = _episode_angles("stationary-goal-once", **UNCLAMPED)
+    final = steps[-1][0]
+    assert final == pytest.approx(door_rest_angle(10.0, TARGET, KNOB_RADIUS), abs=math.radians(0.2))
+    assert abs(steps[-1][0] - steps[-50][0]) < math.radians(0.02)  # at rest over the last second
+
+
 def test_a_door_held_at_the_target_within_the_torque_limits_succeeds_after_hold_time():
     steps, terminated = _episode_angles("moving-goal")
     assert terminated and steps[-1][1] and not any(s[1] for s in steps[:-1])

@@ -370,10 +370,127 @@ def _door_section(ctx: ReportContext) -> str:
         f"{_num(1e3 * deviations.get('stationary-goal', math.nan))} mm (stationary) vs "
         f"{_num(1e3 * deviations.get('moving-goal', math.nan))} mm (moving): much less than in the thesis's "
         "figure 5.27, because the grasp here is a weld that keeps the hand on the door.\n")
+    add(_door_stationary_text(ctx))
     _, sum_ds = ctx.sweep("DoorOpen-v0", "stiffness", (5.0, 10.0, 20.0, 40.0), "door_sweep", env_kwargs=DOOR_NOMINAL)
     add("### Stiffness sweep\n")
     add(_md_table(sum_ds, "stiffness", "N m/rad") + "\n")
     return "\n".join(text)
+
+
+DOOR_K, DOOR_R, DOOR_TARGET = 10.0, 0.7, math.radians(30.0)  # N m/rad, m (knob radius), rad
+DOOR_INERTIA = 1.747  # kg m^2: the door leaf about its hinge (assets/door_open.xml, mj_fullM)
+
+
+def door_rest_angle(k: float = DOOR_K, target: float = DOOR_TARGET, r: float = DOOR_R, kp: float = KP) -> float:
+    """Where a stationary x_d at the final knob pose holds the door (rad): the hand on the arc at theta, the goal
+    d = target - theta ahead, ``k theta = K_P r^2 sin d + 2 K_P sin(d/2)`` (the translational spring's moment
+    about the hinge, then the rotational one's, K_P on both), solved by bisection."""
+    lo, hi = 0.0, target
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        d = target - mid
+        if k * mid < kp * r * r * math.sin(d) + 2.0 * kp * math.sin(d / 2.0):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def door_step_response(k: float = DOOR_K, r: float = DOOR_R, kp: float = KP, kd: float = 22.5, md: float = 1.0,
+                       hinge_damping: float = 0.5, inertia: float = DOOR_INERTIA) -> dict[str, float]:
+    """Linear model of the door pulled by a stationary goal, about the hinge: the grasped hand behaves as
+    M_d (r^2 + 1) (translation at radius r, and rotation), in series with the leaf: I = I_door + M_d (r^2 + 1),
+    K = k + K_P (r^2 + 1), D = b + K_D (r^2 + 1). Returns the overshoot fraction of a step and its peak time
+    (s); torque saturation is ignored."""
+    i_tot, k_tot = inertia + md * (r * r + 1.0), k + kp * (r * r + 1.0)
+    zeta = (hinge_damping + kd * (r * r + 1.0)) / (2.0 * math.sqrt(k_tot * i_tot))
+    wn = math.sqrt(k_tot / i_tot)
+    return {"overshoot": math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta)), "zeta": zeta, "wn": wn,
+            "peak_time": math.pi / (wn * math.sqrt(1 - zeta * zeta))}
+
+
+def _door_stationary_trace(policy: str, env_kwargs: dict[str, Any], seed: int = 0) -> dict[str, float]:
+    """One recorded nominal-pose episode under the v0 rule switched off (``hold_time`` as in ``env_kwargs``):
+    the door angle's peak (deg) and its time after the grasp (s), the final angle, the torque ratio."""
+    from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
+
+    env, pol = make_env_and_policy("DoorOpen-v0", policy, {**REPORT_ENV_KWARGS, **DOOR_NOMINAL, **env_kwargs})
+    try:
+        result = run_episode(env, pol, seed, record=True)
+    finally:
+        env.close()
+    tr = result.trace
+    angle, t, phase = np.degrees(np.asarray(tr["door_angle"])), np.asarray(tr["time"]), np.asarray(tr["phase"])
+    grasp = int(np.argmax(phase >= 3))
+    peak = int(np.argmax(angle))
+    return {"peak_deg": float(angle[peak]), "peak_after_grasp": float(t[peak] - t[grasp]),
+            "grasp_time": float(t[grasp]), "final_deg": float(angle[-1]), "ratio": float(result.max_torque_ratio),
+            "success": bool(result.is_success),
+            "steps": int(result.steps), "time_to_success": result.time_to_success,
+            "saturated_steps": int(np.sum(np.asarray(tr["max_torque_ratio"]) > 1.0))}
+
+
+def _door_stationary_text(ctx: ReportContext) -> str:
+    """Item: the ramped stationary goal (the script's x_d at 4 mm/step within the clamp) beside the truly stationary
+    one (x_d written once at the final knob pose, clamp off), under the held success rule and the v0 crossing."""
+    from impedance_gym.policies.door import UNCLAMPED
+
+    ramped_kw, once_kw = dict(DOOR_NOMINAL), {**DOOR_NOMINAL, **UNCLAMPED}
+    _, sum_r = ctx.sweep("DoorOpen-v0", "hold_time", (0.0, 0.5), "door_stationary_ramped",
+                         policies=("stationary-goal",), env_kwargs=ramped_kw)
+    _, sum_o = ctx.sweep("DoorOpen-v0", "hold_time", (0.0, 0.5), "door_stationary_once",
+                         policies=("stationary-goal-once",), env_kwargs=once_kw)
+    rest = math.degrees(door_rest_angle())
+    step = door_step_response()
+    peak_pred = rest * (1.0 + step["overshoot"])
+    runs = {"stationary-goal": _door_stationary_trace("stationary-goal", {}),
+            "stationary-goal-once": _door_stationary_trace("stationary-goal-once", UNCLAMPED)}
+    old = {"stationary-goal": _door_stationary_trace("stationary-goal", {"hold_time": 0.0}),
+           "stationary-goal-once": _door_stationary_trace("stationary-goal-once", {**UNCLAMPED, "hold_time": 0.0})}
+    text = ["### Stationary goal: ramped vs truly stationary\n",
+            "The report's `stationary-goal` script moves x_d to the final knob pose along the chord at 4 mm per env "
+            "step, and the env keeps x_d within 0.10 m / 0.5 rad of the hand: a ramp. The thesis's trial writes x_d "
+            "once. `stationary-goal-once` does that (`set_goal` once, right after the grasp; run with "
+            "`max_goal_offset=1.0, max_goal_angle=pi`, so that no clamp binds). Success is DoorOpen-v0's rule: the "
+            "door at >= 30 deg while grasped with no torque saturated, held for `hold_time` = 0.5 s; `hold_time=0` is "
+            "the v0 single crossing.\n",
+            ctx.table(pd_concat([sum_r, sum_o]), "hold_time", "s"),
+            "\nSeed 0, one recorded episode each (angles in degrees, times after the grasp):\n",
+            "| policy | goal | peak door angle (deg) | at (s after grasp) | final angle (deg) | max torque ratio "
+            "| env steps with a saturated torque | success (held 0.5 s) | success (v0 crossing, at s after grasp) |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for policy, goal in (("stationary-goal", "ramped, clamped"), ("stationary-goal-once", "written once")):
+        r, o = runs[policy], old[policy]
+        crossing = (f"yes, {_num(o['time_to_success'] - o['grasp_time'])}" if o["success"] else "no")
+        text.append(f"| {policy} | {goal} | {_num(r['peak_deg'])} | {_num(r['peak_after_grasp'])} | "
+                    f"{_num(r['final_deg'])} | {_num(r['ratio'])} | {r['saturated_steps']} | "
+                    f"{'yes' if r['success'] else 'no'} | {crossing} |")
+    once = runs["stationary-goal-once"]
+    text.append(
+        f"\nStatics: with the hand on the arc and x_d a remaining angle d ahead, k theta = K_P r^2 sin d + "
+        f"2 K_P sin(d/2) (r = 0.7 m, arm stiffness about the hinge K_P (r^2 + 1) = {_num(KP * 1.49)} N m/rad) "
+        f"predicts rest at {_num(rest)} deg, {_num(30.0 - rest)} deg short of the target; the ramped goal "
+        f"settles at {_num(runs['stationary-goal']['final_deg'])} deg, the goal written once at "
+        f"{_num(once['final_deg'])} deg (at rest; the 0.1 deg below the model is not explained here). "
+        "Dynamics: the linear model about the hinge (I = I_door + M_d (r^2 + 1) = "
+        f"{_num(DOOR_INERTIA + 1.49)} kg m^2, K = k + K_P (r^2 + 1), D = b + K_D (r^2 + 1): zeta = "
+        f"{_num(step['zeta'])}) predicts a step overshoot of {_num(100 * step['overshoot'])} %, a peak of "
+        f"{_num(peak_pred)} deg at {_num(step['peak_time'])} s after the goal is written; the truly stationary goal "
+        f"peaks at {_num(once['peak_deg'])} deg at {_num(once['peak_after_grasp'])} s, lower and later because its "
+        f"torques saturate (ratio {_num(once['ratio'])}: the law asks for the whole 0.36 m / 0.52 rad error at once). "
+        "So the truly stationary goal overshoots past the target and falls back short of it: the v0 single-crossing "
+        "test counted that as a success; the held rule does not. The ramped goal never reaches the target "
+        f"(peak {_num(runs['stationary-goal']['peak_deg'])} deg): its failure does not depend on the success rule, "
+        "and it loads the joints less than the goal written once (torque ratio "
+        f"{_num(runs['stationary-goal']['ratio'])} vs {_num(once['ratio'])}). Either way the stationary "
+        "goal fails, as in the thesis: short of the target at rest, beyond the torque limits on the way.\n")
+    return "\n".join(text)
+
+
+def pd_concat(frames):
+    import pandas as pd
+
+    return pd.concat(frames, ignore_index=True)
 
 
 def _ft_noise_section(ctx: ReportContext) -> str:

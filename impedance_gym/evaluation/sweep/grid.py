@@ -288,10 +288,15 @@ def validate_sweep(
     Raises :class:`InvalidConfigError` naming the point and the env's reason (which names the kwarg).
     """
     from impedance_gym.policies import POLICY_NAMES
+    from impedance_gym.registration import task_entry
 
-    bad = [p for p in policies if p not in POLICY_NAMES]
+    try:  # the task's own scripts (every task has the shared two; some add variants, e.g. stationary-goal-once)
+        known = tuple(dict.fromkeys((*POLICY_NAMES, *task_entry(env_id).policy_table())))
+    except ValueError:  # not an impedance-gym id: the env check below names the reason
+        known = POLICY_NAMES
+    bad = [p for p in policies if p not in known]
     if bad or not policies:
-        raise InvalidConfigError(f"policies must be among {POLICY_NAMES}, got {list(policies)}")
+        raise InvalidConfigError(f"policies must be among {known}, got {list(policies)}")
     points = expand_grid(params)
     for j, point in enumerate(points):
         task = SweepTask(env_id, policies[0], point, 0, 0, "", dict(env_kwargs or {}), max_episode_steps)
