@@ -31,6 +31,7 @@ from impedance_gym.tasks.base import Task
 from impedance_gym.validation import check_choice, check_int, check_nonnegative
 
 REWARD_TYPES = ("dense", "sparse")
+FT_NOISE_PER = ("physics_step", "control_step")  # how often the F/T noise is drawn (``ft_noise_per``)
 SUCCESS_BONUS = 10.0  # dense reward on the success step
 # weight of the per-step torque penalty: at most 0.1 per step, so that saturating now and then (contact impacts)
 # costs less than the task's shaping pays, while saturating for a whole episode (pushing into the desk) costs more
@@ -41,6 +42,8 @@ COMMON_ARGUMENT_ROWS = (
     '| ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |',
     '| ``reward_type`` | "dense" | "dense" or "sparse" |',
     "| ``ft_noise_std`` | 0.0 | std of Gaussian noise on each wrench component (N, N m) |",
+    '| ``ft_noise_per`` | "physics_step" | "physics_step": a fresh F/T noise sample every 1 ms physics step; '
+    '"control_step": one sample per env step, held for its ``frame_skip`` physics steps (a 50 Hz sensor) |',
     "| ``joint_noise_std`` | 0.0 | std of Gaussian noise on measured q (rad) and qd (rad/s) |",
     '| ``orientation_error`` | "quaternion" | "quaternion" or "euler" (ZYX) |',
     '| ``controller_backend`` | None | "numba" (default if installed) or "numpy" |',
@@ -84,6 +87,7 @@ class InteractionEnv(gym.Env):
         action_mode: str = "goal_delta",
         reward_type: str = "dense",
         ft_noise_std: float = 0.0,
+        ft_noise_per: str = "physics_step",
         joint_noise_std: float = 0.0,
         orientation_error: str = "quaternion",
         controller_backend: str | None = None,
@@ -104,6 +108,7 @@ class InteractionEnv(gym.Env):
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         self.reward_type = check_choice("reward_type", reward_type, REWARD_TYPES)
         self.ft_noise_std = check_nonnegative("ft_noise_std", ft_noise_std)
+        self.ft_noise_per = check_choice("ft_noise_per", ft_noise_per, FT_NOISE_PER)
         self.joint_noise_std = check_nonnegative("joint_noise_std", joint_noise_std)
         self.max_force = math.inf if max_force is None else check_nonnegative("max_force", max_force, positive=True)
         check_choice("orientation_error", orientation_error, ORIENTATION_MODES)
@@ -264,7 +269,12 @@ class InteractionEnv(gym.Env):
 
     def _simulate(self) -> bool:
         n = self.frame_skip
-        ft_noise = self.np_random.normal(0.0, self.ft_noise_std, size=(n, 6)) if self.ft_noise_std else None
+        ft_noise = None
+        if self.ft_noise_std:
+            if self.ft_noise_per == "control_step":  # one sample, held for the env step's n physics steps
+                ft_noise = np.repeat(self.np_random.normal(0.0, self.ft_noise_std, size=(1, 6)), n, axis=0)
+            else:
+                ft_noise = self.np_random.normal(0.0, self.ft_noise_std, size=(n, 6))
         q_noise = self.np_random.normal(0.0, self.joint_noise_std, size=(n, 2, 7)) if self.joint_noise_std else None
         return self.sim.run(n, q_noise, ft_noise)
 

@@ -67,12 +67,13 @@ def _setting(where: str) -> str:
 
 
 def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, progress: bool, *,
-           policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False):
+           policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False, seed: int = 0):
+    """``seed`` is the sweep's base seed (``run_sweep``'s): each row's episode seeds derive from it and the row."""
     from impedance_gym.evaluation.sweep import ParamSpec, run_sweep
 
     kwargs = {**REPORT_ENV_KWARGS, **(env_kwargs or {})}
     result = run_sweep(env_id, [ParamSpec(name, list(values), log)], out, policies=policies, episodes=episodes,
-                       seed=0, workers=workers, env_kwargs=kwargs, progress=progress)
+                       seed=seed, workers=workers, env_kwargs=kwargs, progress=progress)
     return result.results, result.summary
 
 
@@ -493,34 +494,191 @@ def pd_concat(frames):
     return pd.concat(frames, ignore_index=True)
 
 
+FT_NOISE_HELD_VALUES = (0.09, 0.2, 0.5, 1.0, 2.0)  # N: the per-control-step (held) noise rows
+MD_VALUES = (0.2, 0.25, 0.5, 1.0, 2.0)  # kg, kg m^2: M_d of the noise-gain study (ImpedanceGains.md on all axes)
+THESIS_FT_FAIL = 0.09  # N: thesis table 5.5, the first noise std that fails
+FT_NOISE_SEEDS = (0, 1)  # base seeds of the F/T-noise sweeps: each row pools both
+
+
+def _door_md_episode(md: float) -> dict[str, Any]:
+    """One noise-free moving-goal door episode (seed 0, nominal pose) with M_d on all six axes."""
+    from impedance_gym.evaluation.episodes import run_episode
+    from impedance_gym.evaluation.noise_study import _env
+    from impedance_gym.policies import make_policy
+
+    env = _env(md)
+    try:
+        result = run_episode(env, make_policy("moving-goal", env), 0)
+    finally:
+        env.close()
+    return {"success": bool(result.is_success), "ratio": float(result.max_torque_ratio), "unstable": result.unstable}
+
+
+def _md_for_gain(gain: float) -> float:
+    """The M_d at which the analytic S1 gain is ``gain`` (N m/N), by bisection on log M_d (gain falls with M_d)."""
+    from impedance_gym.evaluation.noise_study import S1, analytic_gain
+
+    lo, hi = math.log(1e-3), math.log(10.0)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if analytic_gain(math.exp(mid))[S1] > gain:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(0.5 * (lo + hi))
+
+
+def _noise_sweeps(ctx: ReportContext, param: str, values, name: str, seeds, episodes: int, env_kwargs):
+    """The same moving-goal sweep from several base seeds: results and summary of all of them together."""
+    import pandas as pd
+
+    from impedance_gym.evaluation.sweep import summarize_sweep
+
+    results = []
+    for seed in seeds:
+        res, _ = _sweep("DoorOpen-v0", param, values, ctx.runs / f"{name}_s{seed}", episodes, ctx.workers,
+                        ctx.progress, policies=("moving-goal",), env_kwargs=env_kwargs, seed=seed)
+        results.append(res)
+    res = pd.concat(results, ignore_index=True)
+    return res, summarize_sweep(res, [param])
+
+
 def _ft_noise_section(ctx: ReportContext) -> str:
+    from impedance_gym.evaluation.noise_study import S1, analytic_gain, failure_table, measured_gain
+    from impedance_gym.robot import TORQUE_LIMITS
+
     text: list[str] = []
     add = text.append
-    res_n, sum_n = _sweep("DoorOpen-v0", "ft_noise_std", FT_NOISE_VALUES, ctx.runs / "door_ft_noise",
-                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
-                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
-    _noise_figure(res_n, "ft_noise_std", ctx.out / "door_ft_noise.png", "F/T noise std (N, N m)")
     add("## F/T noise on the door (thesis table 5.5)\n")
-    add(_setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"))
+    add(_setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes * len(FT_NOISE_SEEDS)} episodes per "
+                 f"noise level ({2 * ctx.episodes} from each of the base seeds "
+                 f"{', '.join(map(str, FT_NOISE_SEEDS))})"))
+    # -- the gain
+    rows = []
+    for md in MD_VALUES:
+        a = analytic_gain(md)
+        mp, mc = measured_gain(md, per="physics_step"), measured_gain(md, per="control_step")
+        rows.append((md, a, mp, mc, _door_md_episode(md)))
+    headroom = TORQUE_LIMITS[S1] - abs(float(rows[0][2]["static"][S1]))
+    add("### The noise-to-torque gain\n")
+    add("The measured wrench enters the law twice (`impedance_gym/controller.py`): as J^T h_e in the torque and as "
+        "-M_d^-1 h_e in the task acceleration, which B J^+ turns into torque. Noise n on h_e therefore moves the "
+        "commanded torque by du = G n with G = J^T - B J^+ M_d^-1 (= J^T (I - Lambda M_d^-1) for a square J; "
+        "Lambda, the task-space inertia, is 3-11 kg translational here, so the second term dominates and G grows "
+        "as 1/M_d). For i.i.d. noise of std sigma on all six components, joint i's torque noise has std "
+        "sigma ||G_i||. Measured: the arm at rest at its ready posture (x_d at the hand, no contact), noise "
+        "sigma = 0.05 N drawn as the env draws it, the commanded torque's std over 1.5 s of physics steps per N of "
+        "noise (`impedance_gym/evaluation/noise_study.py`). The door column is one noise-free moving-goal episode "
+        "at that M_d (seed 0).\n")
+    add("(S1: the shoulder pitch joint, the second of s0, s1, e0, e1, w0, w1, w2, 50 N m peak.)\n")
+    add("| M_d (kg, kg m^2) | S1 gain, analytic sqrt(sum_j G_1j^2) (N m/N) | measured, noise per physics step "
+        "| measured, noise per control step (held 20 ms) | sigma where 3 sigma x gain = S1's headroom (N) "
+        "| door, no noise: success, max torque ratio |")
+    add("|---|---|---|---|---|---|")
+    for md, a, mp, mc, door in rows:
+        add(f"| {md:g} | {_num(a[S1])} | {_num(mp['gain'][S1])} | {_num(mc['gain'][S1])} | "
+            f"{_num(headroom / (3 * a[S1]))} | {'yes' if door['success'] else 'no'}, {_num(door['ratio'])} |")
+    md1 = next(r for r in rows if r[0] == 1.0)
+    md_thesis = _md_for_gain(headroom / (3 * THESIS_FT_FAIL))
+    unstable_md = [md for md, *_, door in rows if not door["success"]]
+    add(f"\nThe analytic and measured per-physics-step gains agree (S1 at M_d = 1: {_num(md1[1][S1])} vs "
+        f"{_num(md1[2]['gain'][S1])} N m/N) and scale as 1/M_d (down to the J^T floor of about 1). S1 carries "
+        f"{_num(abs(float(md1[2]['static'][S1])))} N m of gravity at this posture, leaving {_num(headroom)} N m to its "
+        f"50 N m peak: a 3 sigma sample reaches it at sigma = {_num(headroom / (3 * md1[1][S1]))} N with M_d = 1. "
+        f"The thesis's {THESIS_FT_FAIL} N would need a gain of {_num(headroom / (3 * THESIS_FT_FAIL))} N m/N, "
+        f"M_d = {_num(md_thesis)}; but grasping the door, this model "
+        + (f"already fails without noise for M_d <= {max(unstable_md):g} (the torques chatter into saturation: "
+           "the force feedback, sampled one step late, iterates with I - Lambda/M_d per physics step through the "
+           "soft grasp)" if unstable_md else "succeeds at every M_d in the table")
+        + ", so the thesis's threshold cannot be reproduced by choosing M_d. Holding a sample for the 20 ms control "
+        "step lowers S1's torque noise (within the step the loop settles towards the static J^T n) but moves the "
+        f"hand more: its RMS speed is {_num(md1[3]['speed'])} vs {_num(md1[2]['speed'])} m/s per N of noise (held vs "
+        f"fresh, M_d = 1, {_num(md1[3]['speed'] / md1[2]['speed'])} x), so the scripts' rest test before the grasp "
+        "(the hand within 3 mm of the pre-grasp pose and slower than 1 cm/s) passes less often: held noise fails "
+        "by approach stall, at a lower noise than fresh noise (the outcome tables below), not by torque.\n")
+    # -- success vs noise, per physics step and per control step, failures classified
+    n = 2 * ctx.episodes
+    res_n, sum_n = _noise_sweeps(ctx, "ft_noise_std", FT_NOISE_VALUES, "door_ft_noise", FT_NOISE_SEEDS, n,
+                                 DOOR_NOMINAL)
+    res_h, sum_h = _noise_sweeps(ctx, "ft_noise_std", FT_NOISE_HELD_VALUES, "door_ft_noise_held", FT_NOISE_SEEDS, n,
+                                 {**DOOR_NOMINAL, "ft_noise_per": "control_step"})
+    _noise_figure(res_n, "ft_noise_std", ctx.out / "door_ft_noise.png", "F/T noise std (N, N m)")
+    add("### Success vs noise\n")
     add("![ft noise](door_ft_noise.png)\n")
+    add("Noise drawn every 1 ms physics step (`ft_noise_per=\"physics_step\"`, the default):\n")
     add(_md_table(sum_n, "ft_noise_std", "N"))
-    passing = [float(v) for v in sum_n[sum_n["success_rate"] >= 0.9]["ft_noise_std"]]
-    add(f"\nThe thesis passes 0.01, 0.02 and 0.05 N and fails at 0.09 N on the torque limits. Here the moving goal "
-        f"succeeds in >= 90 % of episodes up to {max(passing) if passing else 0:g} N (torque ratios above 1 appear "
-        "from about 0.5 N): the simulation does not reproduce the 0.09 N failure. The noise enters the law through "
-        "the force feedback (-M_d^-1 h and J^T h, fresh Gaussian noise every 1 ms step); the thesis gives neither its "
-        "M_d, its sensor rate nor any filtering, so the cause of the difference cannot be pinned down here.\n")
+    add("\nNoise drawn once per 20 ms control step and held (`ft_noise_per=\"control_step\"`):\n")
+    add(_md_table(sum_h, "ft_noise_std", "N"))
+    add("\nOutcomes (`noise_study.failure_mode`: torque limit = grasped, and a torque saturated or reached the "
+        "script's 0.95 hold; approach stall = never at the pre-grasp pose; no grasp = at the knob, never grasped; "
+        "successes hold 0.5 s without saturation, but may have saturated on the way):\n")
+    add("Per physics step:\n")
+    add(failure_table(res_n, "ft_noise_std", "N"))
+    add("\nPer control step:\n")
+    add(failure_table(res_h, "ft_noise_std", "N"))
+
+    def threshold(results):
+        """The largest noise up to which every level has >= 90 % successes: all of them, and those that never
+        saturated a torque (the thesis's criterion: a failure is reaching the torque limit)."""
+        found = {"any": 0.0, "clean": 0.0}
+        for key in found:
+            for v in sorted(results["ft_noise_std"].unique()):
+                sel = results[results["ft_noise_std"] == v]
+                ok = sel["is_success"].astype(bool)
+                if key == "clean":
+                    ok = ok & ~sel["torque_saturated"].astype(bool)
+                if ok.sum() < 0.9 * len(sel):
+                    break
+                found[key] = float(v)
+        return found["any"], found["clean"]
+
+    p_ok, p_clean = threshold(res_n)
+    h_ok, h_clean = threshold(res_h)
+    add(f"\n**Conclusion.** The thesis passes 0.01, 0.02 and 0.05 N and fails at 0.09 N on the torque limits. "
+        f"Here the moving goal succeeds in >= 90 % of episodes at every level up to {p_ok:g} N with noise per "
+        f"physics step and up to {h_ok:g} N with noise per control step. By the thesis's criterion (a failure is "
+        "reaching the torque limit, so a success must never saturate) every level up to "
+        f"{p_clean:g} N (per physics step) and {h_clean:g} N (per control step) has >= 90 % successes without any "
+        "saturation. The 0.09 N failure is not reproduced. The gain explains the scale: with M_d = 1 a 3 sigma "
+        f"sample reaches S1's limit near {_num(headroom / (3 * md1[1][S1]))} N, where failures appear; 0.09 N would "
+        f"need M_d near {_num(md_thesis)}, where this model is not stable in the grasp. The thesis gives neither its "
+        "M_d, its sensor rate nor any filtering, so the difference stays unexplained beyond that.\n")
     return "\n".join(text)
 
 
+JOINT_NOISE_SEEDS = (0, 1, 2)  # base seeds of the joint-noise sweeps: each row pools all three
+
+
 def _joint_noise_section(ctx: ReportContext) -> str:
-    res_j, sum_j = _sweep("DoorOpen-v0", "joint_noise_std", JOINT_NOISE_VALUES, ctx.runs / "door_joint_noise",
-                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
-                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
+    from impedance_gym.evaluation.noise_study import failure_table
+
+    per_seed = max(1, math.ceil(4 * ctx.episodes / len(JOINT_NOISE_SEEDS)))  # 7 per base, 21 a row at 5 episodes
+    res_j, sum_j = _noise_sweeps(ctx, "joint_noise_std", JOINT_NOISE_VALUES, "door_joint_noise", JOINT_NOISE_SEEDS,
+                                 per_seed, DOOR_NOMINAL)
+    offset = {"door_pos_range": (0.02, 0.02, 0.0)}
+    res_o, sum_o = _noise_sweeps(ctx, "joint_noise_std", (0.0, 1e-2), "door_joint_noise_offset", JOINT_NOISE_SEEDS,
+                                 per_seed, offset)
     _noise_figure(res_j, "joint_noise_std", ctx.out / "door_joint_noise.png", "joint noise std (rad, rad/s)")
-    return "\n".join(["## Joint-state noise on the door\n",
-                      _setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"),
-                      "![joint noise](door_joint_noise.png)\n", _md_table(sum_j, "joint_noise_std", "rad")])
+    n = per_seed * len(JOINT_NOISE_SEEDS)
+    worst = sum_j[sum_j["joint_noise_std"] == max(JOINT_NOISE_VALUES)].iloc[0]
+    worst_o = sum_o[sum_o["joint_noise_std"] == 1e-2].iloc[0]
+    return "\n".join([
+        "## Joint-state noise on the door\n",
+        _setting(f"moving goal, {n} episodes per row: {per_seed} from each of the base seeds "
+                 f"{', '.join(map(str, JOINT_NOISE_SEEDS))} (`run_sweep`'s `seed`: a row's episode seeds derive from "
+                 "it and the row)"),
+        "![joint noise](door_joint_noise.png)\n",
+        "Door at its nominal pose:\n",
+        _md_table(sum_j, "joint_noise_std", "rad"),
+        "\nDoor offset by U(-2, 2) cm in x and y (`door_pos_range=(0.02, 0.02, 0)`, the env's default):\n",
+        _md_table(sum_o, "joint_noise_std", "rad"),
+        "\nOutcomes (as in the F/T-noise section):\n",
+        failure_table(res_j, "joint_noise_std", "rad"), "",
+        failure_table(res_o, "joint_noise_std", "rad"),
+        f"\nAt 0.01 rad the moving goal succeeds in {int(worst['successes'])}/{int(worst['episodes'])} episodes at "
+        f"the nominal pose and {int(worst_o['successes'])}/{int(worst_o['episodes'])} with the door offset "
+        f"(without noise, offset: {int(sum_o.iloc[0]['successes'])}/{int(sum_o.iloc[0]['episodes'])}).\n",
+    ])
 
 
 THESIS_TASKS = ("button", "knob", "door")  # the thesis's three (chapter 5): their own sections and time series

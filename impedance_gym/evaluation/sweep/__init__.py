@@ -43,7 +43,8 @@ Outputs (in ``out_dir``)
   ``door_max_angle`` (rad), ``arc_deviation``, ``arc_deviation_max`` (m), ``hinge_torque`` (N m), ``target_angle``,
   ``grasped``),
   ``<key>_max`` (max |info[key]| over the env steps for the keys the task lists in ``Task.track_abs_max``,
-  e.g. DoorOpen-v0's ``hinge_torque_max``, KnobTurn-v0's ``knob_axis_moment_max``) and ``error`` (None, or
+  e.g. DoorOpen-v0's ``hinge_torque_max``, KnobTurn-v0's ``knob_axis_moment_max``), ``policy_phase`` (the
+  scripted policy's ``phase`` at the end, -1 if it has none: where a failed script stopped) and ``error`` (None, or
   ``"ExceptionType: message"`` when the episode raised or its worker process died; the metrics are then NaN).
 * ``summary.csv``: per parameter point x policy: ``episodes`` (without errors), ``successes``,
   ``success_rate`` with its 95 % Wilson interval (``ci_low``, ``ci_high``), ``mean_peak_force``,

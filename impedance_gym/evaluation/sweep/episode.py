@@ -79,7 +79,7 @@ def run_sweep_episode(task: SweepTask) -> dict[str, Any]:
             "max_torque_ratio": float(result.max_torque_ratio), "energy": float(wrapped.energy),
             "torque_saturated": bool(result.torque_saturated), "unstable": bool(result.unstable),
             "return": float(result.episode_return), "env_stiffness": result.env_stiffness,
-            **wrapped.task, **wrapped.maxima, "error": None,
+            **wrapped.task, **wrapped.maxima, "policy_phase": float(getattr(policy, "phase", -1)), "error": None,
         })  # fmt: skip
     except Exception as exc:  # noqa: BLE001 -- one bad episode must not stop the sweep
         row["error"] = f"{type(exc).__name__}: {exc}"
