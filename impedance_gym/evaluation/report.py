@@ -9,8 +9,12 @@ and figures next to it:
   nominal end of travel), beside the measured final travel.
 * Knob (§5.2.2): stationary goal at 1.2 rad vs moving goal at 10 N m/rad, and a stiffness sweep.
 * Door (§5.2.3): stationary vs moving at 10 N m/rad and 30 deg, the achieved vs the ideal knob arc, joint
-  torques vs limits (time-series figure), a stiffness sweep.
-* F/T noise (table 5.5) and joint-state noise on the door: success rate vs noise std.
+  torques vs limits (time-series figure), the ramped vs the truly stationary goal (x_d written once) under the
+  held success rule and the v0 crossing, with their statics and step response, a stiffness sweep.
+* F/T noise (table 5.5): the noise-to-torque gain vs M_d (analytic and measured), success vs noise drawn per
+  physics step and per control step, failures classified (:mod:`impedance_gym.evaluation.noise_study`).
+* Joint-state noise on the door: 21 episodes a row from three base seeds, with and without the door offset,
+  failures classified.
 * Time-series figures like the thesis's for each task (the ``demo`` figures).
 
 Every number in the text is computed from the runs; where the simulation disagrees with the thesis the
@@ -670,15 +674,34 @@ def _joint_noise_section(ctx: ReportContext) -> str:
         "![joint noise](door_joint_noise.png)\n",
         "Door at its nominal pose:\n",
         _md_table(sum_j, "joint_noise_std", "rad"),
-        "\nDoor offset by U(-2, 2) cm in x and y (`door_pos_range=(0.02, 0.02, 0)`, the env's default):\n",
+        "\nDoor offset by U(-2, 2) cm in x and y (`door_pos_range=(0.02, 0.02, 0)`, the env's default; the same "
+        "episode seeds as the nominal rows, since a row's seed does not depend on the fixed env kwargs):\n",
         _md_table(sum_o, "joint_noise_std", "rad"),
         "\nOutcomes (as in the F/T-noise section):\n",
         failure_table(res_j, "joint_noise_std", "rad"), "",
         failure_table(res_o, "joint_noise_std", "rad"),
         f"\nAt 0.01 rad the moving goal succeeds in {int(worst['successes'])}/{int(worst['episodes'])} episodes at "
         f"the nominal pose and {int(worst_o['successes'])}/{int(worst_o['episodes'])} with the door offset "
-        f"(without noise, offset: {int(sum_o.iloc[0]['successes'])}/{int(sum_o.iloc[0]['episodes'])}).\n",
+        f"(without noise, offset: {int(sum_o.iloc[0]['successes'])}/{int(sum_o.iloc[0]['episodes'])}). "
+        + _time_limit_text(pd_concat([res_j, res_o])) + "\n",
     ])
+
+
+def _time_limit_text(results) -> str:
+    """Where each time-limit failure stood at 10 s: the door angle and the moving-goal script's phase."""
+    from impedance_gym.evaluation.noise_study import failure_mode
+
+    rows = [r for _, r in results.iterrows() if failure_mode(r) == "time limit"]
+    if not rows:
+        return "No episode ran out of time."
+    late = sum(1 for r in rows if r.get("hold_elapsed", 0) > 0)
+    where = "; ".join(f"{_num(math.degrees(r['door_angle']))} deg in phase {int(r['policy_phase'])}"
+                      + (f", held {_num(r['hold_elapsed'])} s" if r.get("hold_elapsed", 0) > 0 else "")
+                      for r in rows)  # fmt: skip
+    return (f"The {len(rows)} time-limit failures are slow openings, grasped and within the torque limits at 10 s "
+            f"(door angle, script phase: 3 = still following the guiding poses, 4 = holding): {where}."
+            + (f" The {late} held ones crossed the target too late to hold it 0.5 s; the v0 single-crossing rule "
+               "would have passed them." if late else ""))
 
 
 THESIS_TASKS = ("button", "knob", "door")  # the thesis's three (chapter 5): their own sections and time series
