@@ -591,9 +591,11 @@ def _ft_noise_section(ctx: ReportContext) -> str:
         f"50 N m peak: a 3 sigma sample reaches it at sigma = {_num(headroom / (3 * md1[1][S1]))} N with M_d = 1. "
         f"The thesis's {THESIS_FT_FAIL} N would need a gain of {_num(headroom / (3 * THESIS_FT_FAIL))} N m/N, "
         f"M_d = {_num(md_thesis)}; but grasping the door, this model "
-        + (f"already fails without noise for M_d <= {max(unstable_md):g} (the torques chatter into saturation: "
-           "the force feedback, sampled one step late, iterates with I - Lambda/M_d per physics step through the "
-           "soft grasp)" if unstable_md else "succeeds at every M_d in the table")
+        + (f"already fails without noise for M_d <= {max(unstable_md):g} (max torque ratios "
+           f"{', '.join(_num(door['ratio']) for *_, door in rows if not door['success'])}: the torques chatter "
+           "into saturation; presumably the force feedback, sampled one step late, which iterates with I - "
+           "Lambda/M_d per physics step against a rigid hold (`simulation.WeldGrasp`), not analysed further here)"
+           if unstable_md else "succeeds at every M_d in the table")
         + ", so the thesis's threshold cannot be reproduced by choosing M_d. Holding a sample for the 20 ms control "
         "step lowers S1's torque noise (within the step the loop settles towards the static J^T n) but moves the "
         f"hand more: its RMS speed is {_num(md1[3]['speed'])} vs {_num(md1[2]['speed'])} m/s per N of noise (held vs "
