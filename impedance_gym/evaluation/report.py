@@ -13,8 +13,12 @@ and figures next to it:
 * Knob (§5.2.2): stationary goal at 1.2 rad vs moving goal at 10 N m/rad, and a stiffness sweep; the knob turned
   on to its end stop past the 95 % success threshold (``turned_fraction``).
 * Door (§5.2.3): stationary vs moving at 10 N m/rad and 30 deg, the achieved vs the ideal knob arc, joint
-  torques vs limits (time-series figure), a stiffness sweep.
-* F/T noise (table 5.5) and joint-state noise on the door: success rate vs noise std.
+  torques vs limits (time-series figure), the ramped vs the truly stationary goal (x_d written once) under the
+  held success rule and the v0 crossing, with their statics and step response, a stiffness sweep.
+* F/T noise (table 5.5): the noise-to-torque gain vs M_d (analytic and measured), success vs noise drawn per
+  physics step and per control step, failures classified (:mod:`impedance_gym.evaluation.noise_study`).
+* Joint-state noise on the door: 21 episodes a row from three base seeds, with and without the door offset,
+  failures classified.
 * Button, knob and door with the Euler (ZYX) orientation error beside the quaternion one; the button tilted
   0, 0.2, 0.4 rad (``button_tilt``).
 * Time-series figures like the thesis's for each task (the ``demo`` figures).
@@ -73,12 +77,13 @@ def _setting(where: str) -> str:
 
 
 def _sweep(env_id: str, name: str, values, out: Path, episodes: int, workers, progress: bool, *,
-           policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False):
+           policies=("moving-goal", "stationary-goal"), env_kwargs=None, log: bool = False, seed: int = 0):
+    """``seed`` is the sweep's base seed (``run_sweep``'s): each row's episode seeds derive from it and the row."""
     from impedance_gym.evaluation.sweep import ParamSpec, run_sweep
 
     kwargs = {**REPORT_ENV_KWARGS, **(env_kwargs or {})}
     result = run_sweep(env_id, [ParamSpec(name, list(values), log)], out, policies=policies, episodes=episodes,
-                       seed=0, workers=workers, env_kwargs=kwargs, progress=progress)
+                       seed=seed, workers=workers, env_kwargs=kwargs, progress=progress)
     return result.results, result.summary
 
 
@@ -379,40 +384,335 @@ def _door_section(ctx: ReportContext) -> str:
         f"{_num(1e3 * deviations.get('stationary-goal', math.nan))} mm (stationary) vs "
         f"{_num(1e3 * deviations.get('moving-goal', math.nan))} mm (moving): much less than in the thesis's "
         "figure 5.27, because the grasp here is a weld that keeps the hand on the door.\n")
+    add(_door_stationary_text(ctx))
     _, sum_ds = ctx.sweep("DoorOpen-v0", "stiffness", (5.0, 10.0, 20.0, 40.0), "door_sweep", env_kwargs=DOOR_NOMINAL)
     add("### Stiffness sweep\n")
     add(_md_table(sum_ds, "stiffness", "N m/rad") + "\n")
     return "\n".join(text)
 
 
-def _ft_noise_section(ctx: ReportContext) -> str:
-    text: list[str] = []
-    add = text.append
-    res_n, sum_n = _sweep("DoorOpen-v0", "ft_noise_std", FT_NOISE_VALUES, ctx.runs / "door_ft_noise",
-                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
-                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
-    _noise_figure(res_n, "ft_noise_std", ctx.out / "door_ft_noise.png", "F/T noise std (N, N m)")
-    add("## F/T noise on the door (thesis table 5.5)\n")
-    add(_setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"))
-    add("![ft noise](door_ft_noise.png)\n")
-    add(_md_table(sum_n, "ft_noise_std", "N"))
-    passing = [float(v) for v in sum_n[sum_n["success_rate"] >= 0.9]["ft_noise_std"]]
-    add(f"\nThe thesis passes 0.01, 0.02 and 0.05 N and fails at 0.09 N on the torque limits. Here the moving goal "
-        f"succeeds in >= 90 % of episodes up to {max(passing) if passing else 0:g} N (torque ratios above 1 appear "
-        "from about 0.5 N): the simulation does not reproduce the 0.09 N failure. The noise enters the law through "
-        "the force feedback (-M_d^-1 h and J^T h, fresh Gaussian noise every 1 ms step); the thesis gives neither its "
-        "M_d, its sensor rate nor any filtering, so the cause of the difference cannot be pinned down here.\n")
+DOOR_K, DOOR_R, DOOR_TARGET = 10.0, 0.7, math.radians(30.0)  # N m/rad, m (knob radius), rad
+DOOR_INERTIA = 1.747  # kg m^2: the door leaf about its hinge (assets/door_open.xml, mj_fullM)
+
+
+def door_rest_angle(k: float = DOOR_K, target: float = DOOR_TARGET, r: float = DOOR_R, kp: float = KP) -> float:
+    """Where a stationary x_d at the final knob pose holds the door (rad): the hand on the arc at theta, the goal
+    d = target - theta ahead, ``k theta = K_P r^2 sin d + 2 K_P sin(d/2)`` (the translational spring's moment
+    about the hinge, then the rotational one's, K_P on both), solved by bisection."""
+    lo, hi = 0.0, target
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        d = target - mid
+        if k * mid < kp * r * r * math.sin(d) + 2.0 * kp * math.sin(d / 2.0):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def door_step_response(k: float = DOOR_K, r: float = DOOR_R, kp: float = KP, kd: float = 22.5, md: float = 1.0,
+                       hinge_damping: float = 0.5, inertia: float = DOOR_INERTIA) -> dict[str, float]:
+    """Linear model of the door pulled by a stationary goal, about the hinge: the grasped hand behaves as
+    M_d (r^2 + 1) (translation at radius r, and rotation), in series with the leaf: I = I_door + M_d (r^2 + 1),
+    K = k + K_P (r^2 + 1), D = b + K_D (r^2 + 1). Returns the overshoot fraction of a step and its peak time
+    (s); torque saturation is ignored."""
+    i_tot, k_tot = inertia + md * (r * r + 1.0), k + kp * (r * r + 1.0)
+    zeta = (hinge_damping + kd * (r * r + 1.0)) / (2.0 * math.sqrt(k_tot * i_tot))
+    wn = math.sqrt(k_tot / i_tot)
+    return {"overshoot": math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta)), "zeta": zeta, "wn": wn,
+            "peak_time": math.pi / (wn * math.sqrt(1 - zeta * zeta))}
+
+
+def _door_stationary_trace(policy: str, env_kwargs: dict[str, Any], seed: int = 0) -> dict[str, float]:
+    """One recorded nominal-pose episode under the v0 rule switched off (``hold_time`` as in ``env_kwargs``):
+    the door angle's peak (deg) and its time after the grasp (s), the final angle, the torque ratio."""
+    from impedance_gym.evaluation.episodes import make_env_and_policy, run_episode
+
+    env, pol = make_env_and_policy("DoorOpen-v0", policy, {**REPORT_ENV_KWARGS, **DOOR_NOMINAL, **env_kwargs})
+    try:
+        result = run_episode(env, pol, seed, record=True)
+    finally:
+        env.close()
+    tr = result.trace
+    angle, t, phase = np.degrees(np.asarray(tr["door_angle"])), np.asarray(tr["time"]), np.asarray(tr["phase"])
+    grasp = int(np.argmax(phase >= 3))
+    peak = int(np.argmax(angle))
+    return {"peak_deg": float(angle[peak]), "peak_after_grasp": float(t[peak] - t[grasp]),
+            "grasp_time": float(t[grasp]), "final_deg": float(angle[-1]), "ratio": float(result.max_torque_ratio),
+            "success": bool(result.is_success),
+            "steps": int(result.steps), "time_to_success": result.time_to_success,
+            "saturated_steps": int(np.sum(np.asarray(tr["max_torque_ratio"]) > 1.0))}
+
+
+def _door_stationary_text(ctx: ReportContext) -> str:
+    """Item: the ramped stationary goal (the script's x_d at 4 mm/step within the clamp) beside the truly stationary
+    one (x_d written once at the final knob pose, clamp off), under the held success rule and the v0 crossing."""
+    from impedance_gym.policies.door import UNCLAMPED
+
+    ramped_kw, once_kw = dict(DOOR_NOMINAL), {**DOOR_NOMINAL, **UNCLAMPED}
+    _, sum_r = ctx.sweep("DoorOpen-v0", "hold_time", (0.0, 0.5), "door_stationary_ramped",
+                         policies=("stationary-goal",), env_kwargs=ramped_kw)
+    _, sum_o = ctx.sweep("DoorOpen-v0", "hold_time", (0.0, 0.5), "door_stationary_once",
+                         policies=("stationary-goal-once",), env_kwargs=once_kw)
+    rest = math.degrees(door_rest_angle())
+    step = door_step_response()
+    peak_pred = rest * (1.0 + step["overshoot"])
+    runs = {"stationary-goal": _door_stationary_trace("stationary-goal", {}),
+            "stationary-goal-once": _door_stationary_trace("stationary-goal-once", UNCLAMPED)}
+    old = {"stationary-goal": _door_stationary_trace("stationary-goal", {"hold_time": 0.0}),
+           "stationary-goal-once": _door_stationary_trace("stationary-goal-once", {**UNCLAMPED, "hold_time": 0.0})}
+    text = ["### Stationary goal: ramped vs truly stationary\n",
+            "The report's `stationary-goal` script moves x_d to the final knob pose along the chord at 4 mm per env "
+            "step, and the env keeps x_d within 0.10 m / 0.5 rad of the hand: a ramp. The thesis's trial writes x_d "
+            "once. `stationary-goal-once` does that (`set_goal` once, right after the grasp; run with "
+            "`max_goal_offset=1.0, max_goal_angle=pi`, so that no clamp binds). Success is DoorOpen-v0's rule: the "
+            "door at >= 30 deg while grasped with no torque saturated, held for `hold_time` = 0.5 s; `hold_time=0` is "
+            "the v0 single crossing.\n",
+            ctx.table(pd_concat([sum_r, sum_o]), "hold_time", "s"),
+            "\nSeed 0, one recorded episode each (angles in degrees, times after the grasp):\n",
+            "| policy | goal | peak door angle (deg) | at (s after grasp) | final angle (deg) | max torque ratio "
+            "| env steps with a saturated torque | success (held 0.5 s) | success (v0 crossing, at s after grasp) |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for policy, goal in (("stationary-goal", "ramped, clamped"), ("stationary-goal-once", "written once")):
+        r, o = runs[policy], old[policy]
+        crossing = (f"yes, {_num(o['time_to_success'] - o['grasp_time'])}" if o["success"] else "no")
+        text.append(f"| {policy} | {goal} | {_num(r['peak_deg'])} | {_num(r['peak_after_grasp'])} | "
+                    f"{_num(r['final_deg'])} | {_num(r['ratio'])} | {r['saturated_steps']} | "
+                    f"{'yes' if r['success'] else 'no'} | {crossing} |")
+    once = runs["stationary-goal-once"]
+    text.append(
+        f"\nStatics: with the hand on the arc and x_d a remaining angle d ahead, k theta = K_P r^2 sin d + "
+        f"2 K_P sin(d/2) (r = 0.7 m, arm stiffness about the hinge K_P (r^2 + 1) = {_num(KP * 1.49)} N m/rad) "
+        f"predicts rest at {_num(rest)} deg, {_num(30.0 - rest)} deg short of the target; the ramped goal "
+        f"settles at {_num(runs['stationary-goal']['final_deg'])} deg, the goal written once at "
+        f"{_num(once['final_deg'])} deg (at rest; the 0.1 deg below the model is not explained here). "
+        "Dynamics: the linear model about the hinge (I = I_door + M_d (r^2 + 1) = "
+        f"{_num(DOOR_INERTIA + 1.49)} kg m^2, K = k + K_P (r^2 + 1), D = b + K_D (r^2 + 1): zeta = "
+        f"{_num(step['zeta'])}) predicts a step overshoot of {_num(100 * step['overshoot'])} %, a peak of "
+        f"{_num(peak_pred)} deg at {_num(step['peak_time'])} s after the goal is written; the truly stationary goal "
+        f"peaks at {_num(once['peak_deg'])} deg at {_num(once['peak_after_grasp'])} s, lower and later because its "
+        f"torques saturate (ratio {_num(once['ratio'])}: the law asks for the whole 0.36 m / 0.52 rad error at once). "
+        "So the truly stationary goal overshoots past the target and falls back short of it: the v0 single-crossing "
+        "test counted that as a success; the held rule does not. The ramped goal never reaches the target "
+        f"(peak {_num(runs['stationary-goal']['peak_deg'])} deg): its failure does not depend on the success rule, "
+        "and it loads the joints less than the goal written once (torque ratio "
+        f"{_num(runs['stationary-goal']['ratio'])} vs {_num(once['ratio'])}). Either way the stationary "
+        "goal fails, as in the thesis: short of the target at rest, beyond the torque limits on the way.\n")
     return "\n".join(text)
 
 
+def pd_concat(frames):
+    import pandas as pd
+
+    return pd.concat(frames, ignore_index=True)
+
+
+FT_NOISE_HELD_VALUES = (0.09, 0.2, 0.5, 1.0, 2.0)  # N: the per-control-step (held) noise rows
+MD_VALUES = (0.2, 0.25, 0.5, 1.0, 2.0)  # kg, kg m^2: M_d of the noise-gain study (ImpedanceGains.md on all axes)
+THESIS_FT_FAIL = 0.09  # N: thesis table 5.5, the first noise std that fails
+FT_NOISE_SEEDS = (0, 1)  # base seeds of the F/T-noise sweeps: each row pools both
+
+
+def _door_md_episode(md: float) -> dict[str, Any]:
+    """One noise-free moving-goal door episode (seed 0, nominal pose) with M_d on all six axes."""
+    from impedance_gym.evaluation.episodes import run_episode
+    from impedance_gym.evaluation.noise_study import _env
+    from impedance_gym.policies import make_policy
+
+    env = _env(md)
+    try:
+        result = run_episode(env, make_policy("moving-goal", env), 0)
+    finally:
+        env.close()
+    return {"success": bool(result.is_success), "ratio": float(result.max_torque_ratio), "unstable": result.unstable}
+
+
+def _md_for_gain(gain: float) -> float:
+    """The M_d at which the analytic S1 gain is ``gain`` (N m/N), by bisection on log M_d (gain falls with M_d)."""
+    from impedance_gym.evaluation.noise_study import S1, analytic_gain
+
+    lo, hi = math.log(1e-3), math.log(10.0)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if analytic_gain(math.exp(mid))[S1] > gain:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(0.5 * (lo + hi))
+
+
+def _noise_sweeps(ctx: ReportContext, param: str, values, name: str, seeds, episodes: int, env_kwargs):
+    """The same moving-goal sweep from several base seeds: results and summary of all of them together."""
+    import pandas as pd
+
+    from impedance_gym.evaluation.sweep import summarize_sweep
+
+    results = []
+    for seed in seeds:
+        res, _ = _sweep("DoorOpen-v0", param, values, ctx.runs / f"{name}_s{seed}", episodes, ctx.workers,
+                        ctx.progress, policies=("moving-goal",), env_kwargs=env_kwargs, seed=seed)
+        results.append(res)
+    res = pd.concat(results, ignore_index=True)
+    return res, summarize_sweep(res, [param])
+
+
+def _ft_noise_section(ctx: ReportContext) -> str:
+    from impedance_gym.evaluation.noise_study import S1, analytic_gain, failure_table, measured_gain
+    from impedance_gym.robot import TORQUE_LIMITS
+
+    text: list[str] = []
+    add = text.append
+    add("## F/T noise on the door (thesis table 5.5)\n")
+    add(_setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes * len(FT_NOISE_SEEDS)} episodes per "
+                 f"noise level ({2 * ctx.episodes} from each of the base seeds "
+                 f"{', '.join(map(str, FT_NOISE_SEEDS))})"))
+    # -- the gain
+    rows = []
+    for md in MD_VALUES:
+        a = analytic_gain(md)
+        mp, mc = measured_gain(md, per="physics_step"), measured_gain(md, per="control_step")
+        rows.append((md, a, mp, mc, _door_md_episode(md)))
+    headroom = TORQUE_LIMITS[S1] - abs(float(rows[0][2]["static"][S1]))
+    add("### The noise-to-torque gain\n")
+    add("The measured wrench enters the law twice (`impedance_gym/controller.py`): as J^T h_e in the torque and as "
+        "-M_d^-1 h_e in the task acceleration, which B J^+ turns into torque. Noise n on h_e therefore moves the "
+        "commanded torque by du = G n with G = J^T - B J^+ M_d^-1 (= J^T (I - Lambda M_d^-1) for a square J; "
+        "Lambda, the task-space inertia, is 3-11 kg translational here, so the second term dominates and G grows "
+        "as 1/M_d). For i.i.d. noise of std sigma on all six components, joint i's torque noise has std "
+        "sigma ||G_i||. Measured: the arm at rest at its ready posture (x_d at the hand, no contact), noise "
+        "sigma = 0.05 N drawn as the env draws it, the commanded torque's std over 1.5 s of physics steps per N of "
+        "noise (`impedance_gym/evaluation/noise_study.py`). The door column is one noise-free moving-goal episode "
+        "at that M_d (seed 0).\n")
+    add("(S1: the shoulder pitch joint, the second of s0, s1, e0, e1, w0, w1, w2, 50 N m peak.)\n")
+    add("| M_d (kg, kg m^2) | S1 gain, analytic sqrt(sum_j G_1j^2) (N m/N) | measured, noise per physics step "
+        "| measured, noise per control step (held 20 ms) | sigma where 3 sigma x gain = S1's headroom (N) "
+        "| door, no noise: success, max torque ratio |")
+    add("|---|---|---|---|---|---|")
+    for md, a, mp, mc, door in rows:
+        add(f"| {md:g} | {_num(a[S1])} | {_num(mp['gain'][S1])} | {_num(mc['gain'][S1])} | "
+            f"{_num(headroom / (3 * a[S1]))} | {'yes' if door['success'] else 'no'}, {_num(door['ratio'])} |")
+    md1 = next(r for r in rows if r[0] == 1.0)
+    md_thesis = _md_for_gain(headroom / (3 * THESIS_FT_FAIL))
+    unstable_md = [md for md, *_, door in rows if not door["success"]]
+    add(f"\nThe analytic and measured per-physics-step gains agree (S1 at M_d = 1: {_num(md1[1][S1])} vs "
+        f"{_num(md1[2]['gain'][S1])} N m/N) and scale as 1/M_d (down to the J^T floor of about 1). S1 carries "
+        f"{_num(abs(float(md1[2]['static'][S1])))} N m of gravity at this posture, leaving {_num(headroom)} N m to its "
+        f"50 N m peak: a 3 sigma sample reaches it at sigma = {_num(headroom / (3 * md1[1][S1]))} N with M_d = 1. "
+        f"The thesis's {THESIS_FT_FAIL} N would need a gain of {_num(headroom / (3 * THESIS_FT_FAIL))} N m/N, "
+        f"M_d = {_num(md_thesis)}; but grasping the door, this model "
+        + (f"already fails without noise for M_d <= {max(unstable_md):g} (max torque ratios "
+           f"{', '.join(_num(door['ratio']) for *_, door in rows if not door['success'])}: the torques chatter "
+           "into saturation; presumably the force feedback, sampled one step late, which iterates with I - "
+           "Lambda/M_d per physics step against a rigid hold (`simulation.WeldGrasp`), not analysed further here)"
+           if unstable_md else "succeeds at every M_d in the table")
+        + ", so the thesis's threshold cannot be reproduced by choosing M_d. Holding a sample for the 20 ms control "
+        "step lowers S1's torque noise (within the step the loop settles towards the static J^T n) but moves the "
+        f"hand more: its RMS speed is {_num(md1[3]['speed'])} vs {_num(md1[2]['speed'])} m/s per N of noise (held vs "
+        f"fresh, M_d = 1, {_num(md1[3]['speed'] / md1[2]['speed'])} x), so the scripts' rest test before the grasp "
+        "(the hand within 3 mm of the pre-grasp pose and slower than 1 cm/s) passes less often: held noise fails "
+        "by approach stall, at a lower noise than fresh noise (the outcome tables below), not by torque.\n")
+    # -- success vs noise, per physics step and per control step, failures classified
+    n = 2 * ctx.episodes
+    res_n, sum_n = _noise_sweeps(ctx, "ft_noise_std", FT_NOISE_VALUES, "door_ft_noise", FT_NOISE_SEEDS, n,
+                                 DOOR_NOMINAL)
+    res_h, sum_h = _noise_sweeps(ctx, "ft_noise_std", FT_NOISE_HELD_VALUES, "door_ft_noise_held", FT_NOISE_SEEDS, n,
+                                 {**DOOR_NOMINAL, "ft_noise_per": "control_step"})
+    _noise_figure(res_n, "ft_noise_std", ctx.out / "door_ft_noise.png", "F/T noise std (N, N m)")
+    add("### Success vs noise\n")
+    add("![ft noise](door_ft_noise.png)\n")
+    add("Noise drawn every 1 ms physics step (`ft_noise_per=\"physics_step\"`, the default):\n")
+    add(_md_table(sum_n, "ft_noise_std", "N"))
+    add("\nNoise drawn once per 20 ms control step and held (`ft_noise_per=\"control_step\"`):\n")
+    add(_md_table(sum_h, "ft_noise_std", "N"))
+    add("\nOutcomes (`noise_study.failure_mode`: torque limit = grasped, and a torque saturated or reached the "
+        "script's 0.95 hold; approach stall = never at the pre-grasp pose; no grasp = at the knob, never grasped; "
+        "successes hold 0.5 s without saturation, but may have saturated on the way):\n")
+    add("Per physics step:\n")
+    add(failure_table(res_n, "ft_noise_std", "N"))
+    add("\nPer control step:\n")
+    add(failure_table(res_h, "ft_noise_std", "N"))
+
+    def threshold(results):
+        """The largest noise up to which every level has >= 90 % successes: all of them, and those that never
+        saturated a torque (the thesis's criterion: a failure is reaching the torque limit)."""
+        found = {"any": 0.0, "clean": 0.0}
+        for key in found:
+            for v in sorted(results["ft_noise_std"].unique()):
+                sel = results[results["ft_noise_std"] == v]
+                ok = sel["is_success"].astype(bool)
+                if key == "clean":
+                    ok = ok & ~sel["torque_saturated"].astype(bool)
+                if ok.sum() < 0.9 * len(sel):
+                    break
+                found[key] = float(v)
+        return found["any"], found["clean"]
+
+    p_ok, p_clean = threshold(res_n)
+    h_ok, h_clean = threshold(res_h)
+    add(f"\n**Conclusion.** The thesis passes 0.01, 0.02 and 0.05 N and fails at 0.09 N on the torque limits. "
+        f"Here the moving goal succeeds in >= 90 % of episodes at every level up to {p_ok:g} N with noise per "
+        f"physics step and up to {h_ok:g} N with noise per control step. By the thesis's criterion (a failure is "
+        "reaching the torque limit, so a success must never saturate) every level up to "
+        f"{p_clean:g} N (per physics step) and {h_clean:g} N (per control step) has >= 90 % successes without any "
+        "saturation. The 0.09 N failure is not reproduced. The gain explains the scale: with M_d = 1 a 3 sigma "
+        f"sample reaches S1's limit near {_num(headroom / (3 * md1[1][S1]))} N, where failures appear; 0.09 N would "
+        f"need M_d near {_num(md_thesis)}, where this model is not stable in the grasp. The thesis gives neither its "
+        "M_d, its sensor rate nor any filtering, so the difference stays unexplained beyond that.\n")
+    return "\n".join(text)
+
+
+JOINT_NOISE_SEEDS = (0, 1, 2)  # base seeds of the joint-noise sweeps: each row pools all three
+
+
 def _joint_noise_section(ctx: ReportContext) -> str:
-    res_j, sum_j = _sweep("DoorOpen-v0", "joint_noise_std", JOINT_NOISE_VALUES, ctx.runs / "door_joint_noise",
-                          2 * ctx.episodes, ctx.workers, ctx.progress, policies=("moving-goal",),
-                          env_kwargs=DOOR_NOMINAL)  # fmt: skip
+    from impedance_gym.evaluation.noise_study import failure_table
+
+    per_seed = max(1, math.ceil(4 * ctx.episodes / len(JOINT_NOISE_SEEDS)))  # 7 per base, 21 a row at 5 episodes
+    res_j, sum_j = _noise_sweeps(ctx, "joint_noise_std", JOINT_NOISE_VALUES, "door_joint_noise", JOINT_NOISE_SEEDS,
+                                 per_seed, DOOR_NOMINAL)
+    offset = {"door_pos_range": (0.02, 0.02, 0.0)}
+    res_o, sum_o = _noise_sweeps(ctx, "joint_noise_std", (0.0, 1e-2), "door_joint_noise_offset", JOINT_NOISE_SEEDS,
+                                 per_seed, offset)
     _noise_figure(res_j, "joint_noise_std", ctx.out / "door_joint_noise.png", "joint noise std (rad, rad/s)")
-    return "\n".join(["## Joint-state noise on the door\n",
-                      _setting(f"door at its nominal pose, moving goal, {2 * ctx.episodes} seeds per noise level"),
-                      "![joint noise](door_joint_noise.png)\n", _md_table(sum_j, "joint_noise_std", "rad")])
+    n = per_seed * len(JOINT_NOISE_SEEDS)
+    worst = sum_j[sum_j["joint_noise_std"] == max(JOINT_NOISE_VALUES)].iloc[0]
+    worst_o = sum_o[sum_o["joint_noise_std"] == 1e-2].iloc[0]
+    return "\n".join([
+        "## Joint-state noise on the door\n",
+        _setting(f"moving goal, {n} episodes per row: {per_seed} from each of the base seeds "
+                 f"{', '.join(map(str, JOINT_NOISE_SEEDS))} (`run_sweep`'s `seed`: a row's episode seeds derive from "
+                 "it and the row)"),
+        "![joint noise](door_joint_noise.png)\n",
+        "Door at its nominal pose:\n",
+        _md_table(sum_j, "joint_noise_std", "rad"),
+        "\nDoor offset by U(-2, 2) cm in x and y (`door_pos_range=(0.02, 0.02, 0)`, the env's default; the same "
+        "episode seeds as the nominal rows, since a row's seed does not depend on the fixed env kwargs):\n",
+        _md_table(sum_o, "joint_noise_std", "rad"),
+        "\nOutcomes (as in the F/T-noise section):\n",
+        failure_table(res_j, "joint_noise_std", "rad"), "",
+        failure_table(res_o, "joint_noise_std", "rad"),
+        f"\nAt 0.01 rad the moving goal succeeds in {int(worst['successes'])}/{int(worst['episodes'])} episodes at "
+        f"the nominal pose and {int(worst_o['successes'])}/{int(worst_o['episodes'])} with the door offset "
+        f"(without noise, offset: {int(sum_o.iloc[0]['successes'])}/{int(sum_o.iloc[0]['episodes'])}). "
+        + _time_limit_text(pd_concat([res_j, res_o])) + "\n",
+    ])
+
+
+def _time_limit_text(results) -> str:
+    """Where each time-limit failure stood at 10 s: the door angle and the moving-goal script's phase."""
+    from impedance_gym.evaluation.noise_study import failure_mode
+
+    rows = [r for _, r in results.iterrows() if failure_mode(r) == "time limit"]
+    if not rows:
+        return "No episode ran out of time."
+    late = sum(1 for r in rows if r.get("hold_elapsed", 0) > 0)
+    where = "; ".join(f"{_num(math.degrees(r['door_angle']))} deg in phase {int(r['policy_phase'])}"
+                      + (f", held {_num(r['hold_elapsed'])} s" if r.get("hold_elapsed", 0) > 0 else "")
+                      for r in rows)  # fmt: skip
+    return (f"The {len(rows)} time-limit failures are slow openings, grasped and within the torque limits at 10 s "
+            f"(door angle, script phase: 3 = still following the guiding poses, 4 = holding): {where}."
+            + (f" The {late} held ones crossed the target too late to hold it 0.5 s; the v0 single-crossing rule "
+               "would have passed them." if late else ""))
 
 
 # -- button trials, torque limits, goal clamp, orientation modes (issue 13 items 1, 3, 6, 7, 8) ----------
