@@ -423,7 +423,7 @@ def test_more_workers_than_cpus_warns(tmp_path, capsys, monkeypatch):
 
 
 # -- journal trust (issue 11, item 9) --------------------------------------------------------------------------
-def test_resume_key_covers_package_version_and_controller_backend(monkeypatch):
+def test_resume_key_covers_package_version_source_and_controller_backend(monkeypatch):
     import impedance_gym
     import impedance_gym.jit
 
@@ -435,6 +435,12 @@ def test_resume_key_covers_package_version_and_controller_backend(monkeypatch):
     monkeypatch.setattr(impedance_gym.jit, "HAVE_NUMBA", not impedance_gym.jit.HAVE_NUMBA)  # the default backend
     assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
     monkeypatch.undo()
+    from impedance_gym.evaluation.sweep import grid
+
+    monkeypatch.setattr(grid, "source_fingerprint", lambda: "edited-source")  # any change of the code or scenes
+    assert not keys & {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, episodes=1)}
+    monkeypatch.undo()
+    assert grid.source_fingerprint() in next(iter(keys))
     numpy_keys = {t.key for t in plan_sweep(ENV, PARAMS, POLICIES, 1, env_kwargs={"controller_backend": "numpy"})}
     assert '"controller_backend":"numpy"' in next(iter(numpy_keys))
     # the seeds do not change: the same command gives the same episodes whatever the code identity

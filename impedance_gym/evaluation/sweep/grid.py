@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -229,14 +231,31 @@ class SweepTask:
         return kwargs
 
 
+@functools.lru_cache(maxsize=1)
+def source_fingerprint() -> str:
+    """A hash of the package's code and scenes (every ``.py`` of ``impedance_gym`` and every MJCF file):
+    a sweep resumed after *any* change of them (not only of the version number) runs its rows again."""
+    import hashlib
+
+    from impedance_gym.robot import assets_dir
+
+    package = Path(__file__).resolve().parents[2]
+    digest = hashlib.sha256()
+    for path in sorted([*package.rglob("*.py"), *assets_dir().glob("*.xml")]):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def code_identity(kwargs: dict[str, Any]) -> dict[str, str]:
-    """What else decides a row's numbers, part of its journal key: the package version and the controller
-    backend (the ``controller_backend`` kwarg, else the default: numba where installed, numpy otherwise)."""
+    """What else decides a row's numbers, part of its journal key: the package version, a fingerprint of its
+    source (:func:`source_fingerprint`) and the controller backend (the ``controller_backend`` kwarg, else the
+    default: numba where installed, numpy otherwise). Tasks defined outside the package are not covered."""
     from impedance_gym import __version__
     from impedance_gym.jit import HAVE_NUMBA
 
     backend = kwargs.get("controller_backend") or ("numba" if HAVE_NUMBA else "numpy")
-    return {"version": __version__, "controller_backend": str(backend)}
+    return {"version": __version__, "source": source_fingerprint(), "controller_backend": str(backend)}
 
 
 def plan_sweep(
