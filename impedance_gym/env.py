@@ -37,6 +37,8 @@ SUCCESS_BONUS = 10.0  # dense reward on the success step
 # costs less than the task's shaping pays, while saturating for a whole episode (pushing into the desk) costs more
 CTRL_WEIGHT = 0.1
 READY_QPOS_NOISE = 0.02  # rad: U(-0.02, 0.02) added to each arm joint at reset
+FORCE_MARGIN = 2.0  # N allowed above the task's needed force before the optional force penalty starts
+FORCE_SCALE = 10.0  # N of excess force at which the force penalty reaches its weight
 
 COMMON_ARGUMENT_ROWS = (
     '| ``action_mode`` | "goal_delta" | "goal_delta", "goal_absolute", "variable_impedance" |',
@@ -50,6 +52,11 @@ COMMON_ARGUMENT_ROWS = (
     "| ``frame_skip`` | 20 | physics steps (1 ms) per env step: policy at 50 Hz |",
     "| ``max_force`` | 50.0 | contact force limit (N, true wrist force at any physics step); exceeding it ends "
     "the episode, not a success (no bonus), ``info['force_limit_exceeded']``; None: no limit |",
+    "| ``force_penalty`` | 0.0 | weight of the per-step cost ``force_penalty * min(1, max(0, F - F_need - 2 N) / "
+    "10 N)`` for contact force F (max over the step's physics steps) beyond what the task needs (F_need, from "
+    "its true properties; tasks that state none pay nothing); ``info['reward_force']`` |",
+    "| ``torque_penalty`` | 0.0 | weight of the per-step cost ``torque_penalty * min(1, max(0, max_torque_ratio "
+    "- 1))`` for commanding beyond the peak torques; ``info['reward_torque']`` |",
     "| ``max_goal_offset`` | 0.1 | m: x_d is kept this close to the hand, so the goal pushes at most K_P times it "
     "(15 N) |",
     "| ``max_goal_angle`` | 0.5 | rad: x_d's orientation is kept this close to the hand's (at most 75 N m) |",
@@ -93,6 +100,8 @@ class InteractionEnv(gym.Env):
         controller_backend: str | None = None,
         frame_skip: int = 20,
         max_force: float | None = 50.0,
+        force_penalty: float = 0.0,
+        torque_penalty: float = 0.0,
         max_goal_offset: float = MAX_GOAL_OFFSET,
         max_goal_angle: float = MAX_GOAL_ANGLE,
         render_mode: str | None = None,
@@ -111,6 +120,8 @@ class InteractionEnv(gym.Env):
         self.ft_noise_per = check_choice("ft_noise_per", ft_noise_per, FT_NOISE_PER)
         self.joint_noise_std = check_nonnegative("joint_noise_std", joint_noise_std)
         self.max_force = math.inf if max_force is None else check_nonnegative("max_force", max_force, positive=True)
+        self.force_penalty = check_nonnegative("force_penalty", force_penalty, upper=100.0)
+        self.torque_penalty = check_nonnegative("torque_penalty", torque_penalty, upper=100.0)
         check_choice("orientation_error", orientation_error, ORIENTATION_MODES)
         if controller_backend is not None:
             check_choice("controller_backend", controller_backend, BACKENDS)
@@ -183,7 +194,9 @@ class InteractionEnv(gym.Env):
 
         ``reward = (Phi_t - Phi_t-1) + SUCCESS_BONUS * success - ctrl - sum(costs)``: the shaping telescopes
         over an episode, so no state can be farmed by staying in it; ``ctrl`` = CTRL_WEIGHT min(1, max(0,
-        max_torque_ratio - 0.9)) for commanding beyond 90 % of a peak torque.
+        max_torque_ratio - 0.9)) for commanding beyond 90 % of a peak torque; the optional safety costs
+        ``force`` and ``torque`` (weights ``force_penalty``, ``torque_penalty``, 0 by default) charge contact
+        force beyond what the task needs and commanded torque beyond the peak torques.
         """
         potential = self.task.potential()
         terms = {
@@ -191,11 +204,24 @@ class InteractionEnv(gym.Env):
             "success": float(success),
             "ctrl": CTRL_WEIGHT * min(1.0, max(0.0, self.sim.step_torque_ratio - 0.9)),
             **costs,
+            **self._safety_costs(),
         }
         self._potential = potential
-        reward = terms["shaping"] + SUCCESS_BONUS * terms["success"] - terms["ctrl"] - sum(costs.values())
+        reward = (terms["shaping"] + SUCCESS_BONUS * terms["success"] - terms["ctrl"] - sum(costs.values())
+                  - terms["force"] - terms["torque"])  # fmt: skip
         terms["potential"] = potential
         return reward, terms
+
+    def _safety_costs(self) -> dict[str, float]:
+        sim = self.sim
+        force = 0.0
+        if self.force_penalty:
+            needed = self.task.needed_force()
+            if needed is not None:
+                excess = sim.step_peak_force - needed - FORCE_MARGIN
+                force = self.force_penalty * min(1.0, max(0.0, excess / FORCE_SCALE))
+        torque = self.torque_penalty * min(1.0, max(0.0, sim.step_torque_ratio - 1.0)) if self.torque_penalty else 0.0
+        return {"force": force, "torque": torque}
 
     # -- Gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -213,7 +239,8 @@ class InteractionEnv(gym.Env):
         self._potential = self.task.potential()
         costs, task_info = self.task.evaluate()
         info = {**self._info({**task_info, **reset_info}, step_ratio=0.0, saturated=False),
-                "reward_shaping": 0.0, "reward_success": 0.0, "reward_ctrl": 0.0,
+                "reward_shaping": 0.0, "reward_success": 0.0, "reward_ctrl": 0.0, "reward_force": 0.0,
+                "reward_torque": 0.0,
                 **{f"reward_{k}": 0.0 for k in costs}, "reward_potential": self._potential}  # fmt: skip
         self._last_info = info
         self._episode_over = False

@@ -106,6 +106,7 @@ class Simulation:
                                                                                                  dtype=np.int64)
         self.qpos_max = np.zeros(len(self.tracked_qpos))
         self.peak_force = 0.0
+        self.step_peak_force = 0.0  # max |force| over the last run's physics steps
         self.max_torque_ratio = 0.0
         self.step_torque_ratio = 0.0
         self.step_saturated = False
@@ -160,6 +161,7 @@ class Simulation:
         self.sensor.measure(d, self.wrench)
         self.measured_wrench[:] = self.wrench
         self.peak_force = 0.0
+        self.step_peak_force = 0.0
         self.max_torque_ratio = 0.0
         self.step_torque_ratio = 0.0
         self.step_saturated = False
@@ -177,6 +179,7 @@ class Simulation:
         step_ratio, saturated, peak, unstable = result
         self.unstable = unstable
         self.peak_force = max(self.peak_force, peak)
+        self.step_peak_force = peak
         self.step_torque_ratio = step_ratio
         self.step_saturated = saturated
         self.max_torque_ratio = max(self.max_torque_ratio, step_ratio)

@@ -240,3 +240,46 @@ def test_the_goal_clamp_caps_the_push_at_kp_times_max_goal_offset(offset):
     assert gap == pytest.approx(offset, abs=2e-3)
     push = info["ee_wrench"][:3] @ task.button_axis  # the force the hand exerts along the press axis
     assert push == pytest.approx(150.0 * gap, rel=0.05)
+
+
+def test_the_optional_safety_costs_charge_force_beyond_the_need_and_torque_beyond_the_limits():
+    """force_penalty / torque_penalty: the slam of the test above pays both, by their formulas, every step;
+    a gentle scripted press pays (almost) nothing; by default both are 0 and the reward is unchanged."""
+    kwargs = {"action_mode": "goal_absolute", "stiffness": 400.0, "button_pos_range": (0.0, 0.0, 0.0)}
+    env = make(force_penalty=1.0, torque_penalty=0.5, **kwargs)
+    plain = make(**kwargs)
+    env.reset(seed=0)
+    plain.reset(seed=0)
+    u = env.unwrapped
+    assert u.task.needed_force() == pytest.approx(400.0 * 0.005)  # k * travel
+    low, high = u.task.task_box
+    action = np.zeros(6)
+    action[:3] = 2.0 * (u.task.button_top + 0.05 * u.task.button_axis - low) / (high - low) - 1.0
+    charged = []
+    for _ in range(100):
+        _, reward, terminated, truncated, info = env.step(action)
+        _, plain_reward, *_ = plain.step(action)
+        sim = u.sim
+        force = min(1.0, max(0.0, (sim.step_peak_force - 2.0 - 2.0) / 10.0))
+        torque = 0.5 * min(1.0, max(0.0, sim.step_torque_ratio - 1.0))
+        assert info["reward_force"] == pytest.approx(force, abs=1e-12)
+        assert info["reward_torque"] == pytest.approx(torque, abs=1e-12)
+        assert reward == pytest.approx(plain_reward - force - torque, abs=1e-9)  # the same physics, less reward
+        charged.append(force + torque)
+        if terminated or truncated:
+            break
+    assert max(charged) >= 1.0  # the impact: > 14 N beyond the need and torques past the limits
+    from impedance_gym.policies import make_policy
+
+    gentle = make(force_penalty=1.0, torque_penalty=0.5, stiffness=400.0, button_pos_range=(0.0, 0.0, 0.0))
+    policy = make_policy("moving-goal", gentle)
+    obs, info = gentle.reset(seed=0)
+    total = 0.0
+    while True:
+        obs, _, terminated, truncated, info = gentle.step(policy(obs, info))
+        total += info["reward_force"] + info["reward_torque"]
+        if terminated or truncated:
+            break
+    assert info["is_success"] and total < 0.2
+    with pytest.raises(ValueError, match="force_penalty"):
+        make(force_penalty=-1.0)

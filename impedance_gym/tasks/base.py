@@ -194,6 +194,11 @@ class Task:
         """goal_absolute's reference orientation (3x3): by default the ready hand orientation."""
         return ready_rotation.copy()
 
+    def needed_force(self) -> float | None:
+        """The contact force (N) the task needs at most, from its true (hidden) properties; the env's optional
+        force penalty (``force_penalty``) charges force beyond it. None: the task does not state one."""
+        return None
+
     def progress_target(self) -> float | None:
         """The value of ``progress.key`` (SI) the task needs for success, if there is one."""
         return None

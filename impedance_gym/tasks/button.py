@@ -190,6 +190,10 @@ class ButtonPressTask(Task):
     def progress_target(self) -> float:
         return self.travel
 
+    def needed_force(self) -> float:
+        """The spring force at the end of the travel, k * travel (N): all a press needs."""
+        return self.env_stiffness * self.travel
+
     def figure_series(self, trace: dict[str, np.ndarray]) -> dict[str, Any]:
         """Hand and goal along the button axis: + away from the button, 0 the cap top at rest, -travel the end."""
         return {"axis_hand": -(trace["hand_pos"] - self.button_top) @ self.button_axis,
