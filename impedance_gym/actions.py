@@ -185,3 +185,29 @@ def clip_finite(action, low, high, out) -> bool:
             return False
         out[k] = min(max(a, low[k]), high[k])
     return True
+
+
+def action_space_doc(box: tuple[np.ndarray, np.ndarray], has_grasp: bool, grasp_what: str = "the handle") -> str:
+    """The ``## Action Space`` section of a task's docstring, from the task box and grasp (one source for all)."""
+    n, n_vi = 6 + int(has_grasp), 12 + int(has_grasp)
+    lo, hi = np.asarray(box[0]), np.asarray(box[1])
+    box_text = ", ".join(f"{axis} in [{lo[k]:.2f}, {hi[k]:.2f}]" for k, axis in enumerate("xyz"))
+    lines = [
+        f"* ``goal_delta`` (default): ``Box(-1, 1, ({n},))``. ``a[:3] * {MAX_GOAL_STEP:g}`` m is added to the goal",
+        f"  position, ``a[3:6] * {MAX_GOAL_ROTATION_STEP:g}`` rad is a world-frame rotation vector applied to the goal"
+        " orientation.",
+        f"* ``goal_absolute``: ``Box(-1, 1, ({n},))``: ``a[:3]`` maps linearly onto the goal position in the task box",
+        f"  ``{box_text}`` (m, world) and ``pi a[3:6]`` is a world-frame rotation",
+        "  vector (rad) applied to the ready hand orientation (pointing straight down).",
+        f"* ``variable_impedance``: ``Box(-1, 1, ({n_vi},))``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales",
+        f"  K_P per axis by ``4 ** a_i`` ({STIFFNESS_SCALE_RANGE[0]:g}x ... {STIFFNESS_SCALE_RANGE[1]:g}x), K_D follows"
+        " at the fixed damping ratio 0.92.",
+    ]
+    if has_grasp:
+        lines.append(f"* the last element is the grasp command: > 0 close (grasp {grasp_what}), <= 0 open (release).")
+    lines += [
+        f"In every mode x_d is then kept within ``max_goal_offset`` ({MAX_GOAL_OFFSET:.2f} m) and ``max_goal_angle``",
+        f"({MAX_GOAL_ANGLE:g} rad) of the hand and inside the task box. Finite actions outside the box are clipped",
+        "to it; NaN/Inf raise ``ValueError`` (:mod:`impedance_gym.actions`).",
+    ]
+    return "\n".join(lines)

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from impedance_gym.actions import ACTION_MODES, MAX_GOAL_ANGLE, MAX_GOAL_OFFSET, ActionMap
+from impedance_gym.actions import ACTION_MODES, MAX_GOAL_ANGLE, MAX_GOAL_OFFSET, ActionMap, action_space_doc
 from impedance_gym.controller import BACKENDS, ORIENTATION_MODES
 from impedance_gym.observations import N_COMMON_OBS, SHARED_OBSERVATION_ROWS, common_observation
 from impedance_gym.rendering import MAX_FRAME_SIZE, RENDER_MODES, EnvRenderer
@@ -68,13 +68,18 @@ COMMON_ARGUMENT_ROWS = (
 )
 
 
-def fill_docstring(doc: str | None) -> str | None:
-    """A task docstring with the shared observation rows and common argument rows filled in."""
+def fill_docstring(doc: str | None, task_class: type[Task] | None = None) -> str | None:
+    """A task docstring with the shared observation rows, the common argument rows and (given the task class)
+    the action space section filled in."""
     if not doc:
         return doc
     indent = "\n    "
-    return (doc.replace("{shared observation rows}", indent.join(SHARED_OBSERVATION_ROWS))
-            .replace("{common argument rows}", indent.join(COMMON_ARGUMENT_ROWS)))  # fmt: skip
+    doc = (doc.replace("{shared observation rows}", indent.join(SHARED_OBSERVATION_ROWS))
+           .replace("{common argument rows}", indent.join(COMMON_ARGUMENT_ROWS)))  # fmt: skip
+    if task_class is not None and "{action space}" in doc:
+        text = action_space_doc(task_class.task_box, task_class.grasp is not None)
+        doc = doc.replace("{action space}", text.replace("\n", indent))
+    return doc
 
 
 def _copied(info: dict[str, Any]) -> dict[str, Any]:

@@ -49,8 +49,8 @@ def register_task(task_class: type, *, env_id: str, max_episode_steps: int, poli
 
     name = env_name or task_class.__name__.removesuffix("Task") + "Env"
     env_class = type(name, (InteractionEnv,), {
-        "task_class": task_class, "__doc__": fill_docstring(task_class.__doc__), "__module__": task_class.__module__,
-        "__qualname__": name,
+        "task_class": task_class, "__doc__": fill_docstring(task_class.__doc__, task_class),
+        "__module__": task_class.__module__, "__qualname__": name,
     })  # fmt: skip
     known = _TASKS.get(env_id)
     if known is not None and known.task_class.__qualname__ != task_class.__qualname__:

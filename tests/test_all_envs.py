@@ -214,3 +214,19 @@ def test_dense_reward_telescopes_and_sparse_success_pays_one(env_id):
     sparse = scripted_episode(sparse_env, make_policy("moving-goal", sparse_env), seed=2)
     rewards = [r for _, _, r in sparse[1:]]
     assert len(rewards) == len(steps) - 1 and rewards[-1] == 1.0 and set(rewards[:-1]) == {0.0}
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_the_docstring_documents_this_envs_action_space(env_id):
+    """The Action Space section is generated from the task's box and grasp (impedance_gym.actions): it states
+    this env's real sizes and box, and no placeholder is left anywhere."""
+    env = gym.make(env_id)
+    doc = type(env.unwrapped).__doc__
+    for placeholder in ("{action space}", "{shared observation rows}", "{common argument rows}"):
+        assert placeholder not in doc
+    section = doc[doc.index("## Action Space"):doc.index("## Observation Space")]
+    n = env.action_space.shape[0]
+    assert f"``goal_delta`` (default): ``Box(-1, 1, ({n},))``" in section
+    low, high = env.unwrapped.task.task_box
+    assert f"x in [{low[0]:.2f}, {high[0]:.2f}]" in section and f"z in [{low[2]:.2f}, {high[2]:.2f}]" in section
+    assert ("grasp command" in section) == (env.unwrapped.task.grasp is not None)

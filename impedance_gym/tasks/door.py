@@ -57,17 +57,7 @@ class DoorOpenTask(Task):
     0.36 m toward the robot, to (0.34, -0.23, 0.90), and the hand yaws by 30 degrees with the door.
 
     ## Action Space
-    ``Box(-1, 1, (7,))`` (``(13,)`` in ``variable_impedance``); the LAST element is the grasp command
-    (``> 0``: close the hand, engaging the weld when the hand is at the knob; ``<= 0``: open, releasing it).
-    * ``goal_delta`` (default): ``a[:3] * 0.01`` m is added to the goal position, ``a[3:6] * 0.05`` rad is a
-      world-frame rotation vector applied to the goal orientation.
-    * ``goal_absolute``: ``a[:3]`` maps linearly onto the goal position in the task box
-      ``x in [0.25, 0.90], y in [-0.40, 0.30], z in [0.65, 1.15]`` (m, world) and ``pi a[3:6]`` is a
-      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
-    * ``variable_impedance``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales K_P per axis by ``4 ** a_i``.
-    In every mode x_d is then kept within ``max_goal_offset`` (0.10 m) and ``max_goal_angle`` (0.5 rad) of the hand
-    and inside the task box.
-    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+    {action space}
 
     ## Observation Space
     ``Box(-inf, inf, (54,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):

@@ -87,17 +87,7 @@ class DrawerPullTask(Task):
     opened above about 13 N of friction (the ``moving-goal`` script succeeds up to 12 N).
 
     ## Action Space
-    The shared 6 (or 12) goal elements plus the grasp command, always last:
-    * ``goal_delta`` (default): ``Box(-1, 1, (7,))``. ``a[:3] * 0.01`` m is added to the goal position,
-      ``a[3:6] * 0.05`` rad is a world-frame rotation vector applied to the goal orientation.
-    * ``goal_absolute``: ``Box(-1, 1, (7,))``: ``a[:3]`` maps linearly onto the goal position in the task
-      box ``x in [0.35, 0.90], y in [-0.30, 0.30], z in [0.65, 1.10]`` (m, world) and ``pi a[3:6]`` is a
-      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
-    * ``variable_impedance``: ``Box(-1, 1, (13,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:12]`` scales
-      K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
-    * the last element is the grasp command: > 0 close (grasp), <= 0 open (release).
-    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
-    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+    {action space}
 
     ## Observation Space
     ``Box(-inf, inf, (51,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``); the

@@ -142,15 +142,7 @@ class SwitchToggleTask(Task):
     hand felt it) and ``tip_clearance`` (m). The scene adds a ``closeup`` camera on the switch.
 
     ## Action Space
-    * ``goal_delta`` (default): ``Box(-1, 1, (6,))``. ``a[:3] * 0.01`` m is added to the goal position,
-      ``a[3:] * 0.05`` rad is a world-frame rotation vector applied to the goal orientation.
-    * ``goal_absolute``: ``Box(-1, 1, (6,))``: ``a[:3]`` maps linearly onto the goal position in the task
-      box ``x in [0.40, 0.85], y in [-0.30, 0.30], z in [0.60, 1.05]`` (m, world) and ``pi a[3:]`` is a
-      world-frame rotation vector (rad) applied to the ready hand orientation (pointing straight down).
-    * ``variable_impedance``: ``Box(-1, 1, (12,))``: ``a[:6]`` as in ``goal_delta``; ``a[6:]`` scales
-      K_P per axis by ``4 ** a_i`` (0.25x ... 4x), K_D follows at the fixed damping ratio 0.92.
-    In every mode x_d is then kept within 0.10 m and 0.5 rad of the hand and inside the task box.
-    Finite actions outside the box are clipped to it; NaN/Inf raise ``ValueError``.
+    {action space}
 
     ## Observation Space
     ``Box(-inf, inf, (49,), float64)``, all measured (noisy if ``joint_noise_std``/``ft_noise_std``):
