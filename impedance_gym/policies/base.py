@@ -82,6 +82,14 @@ class ScriptedPolicy:
     def act(self, obs: np.ndarray, info: dict | None) -> np.ndarray:
         raise NotImplementedError
 
+    def settle_at(self, ob, pos: np.ndarray, rot: np.ndarray, near: float, slow_speed: float) -> np.ndarray | None:
+        """Move x_d to (pos, rot) until the hand is within ``near`` of ``pos`` and slower than ``slow_speed``;
+        then the next phase starts and None is returned (the caller acts for that phase)."""
+        if np.linalg.norm(ob.hand_pos - pos) < near and float(np.linalg.norm(ob.hand_vel)) < slow_speed:
+            self.phase += 1
+            return None
+        return self.action_towards(ob, pos, rot)
+
     def action_towards(self, ob, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Move x_d towards (pos, rot) at ``goal_speed``; ``ob`` has world-frame goal_pos, goal_rot."""
         if self.action_mode == "goal_absolute":
@@ -120,12 +128,10 @@ class GraspingPolicy(ScriptedPolicy):
             self.pre_grasp = handle_pos - self.approach_offset * approach_axis
             self.grasp_command = -1.0
             self.phase = 1
-        speed = float(np.linalg.norm(ob.hand_vel))
         if self.phase == 1:
-            if np.linalg.norm(ob.hand_pos - self.pre_grasp) < self.near and speed < self.slow_speed:
-                self.phase = 2
-            else:
-                return self.action_towards(ob, self.pre_grasp, self.rot)
+            action = self.settle_at(ob, self.pre_grasp, self.rot, self.near, self.slow_speed)
+            if action is not None:
+                return action
         if self.phase == 2 and not ob.grasped:
             if np.linalg.norm(ob.hand_pos - self.handle) < self.near:
                 self.grasp_command = 1.0

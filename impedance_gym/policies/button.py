@@ -112,11 +112,9 @@ class MovingGoalPolicy(ScriptedPolicy):
             self.phase = 1
         speed = float(np.linalg.norm(ob.hand_vel))
         if self.phase == 1:
-            near = np.linalg.norm(ob.hand_pos - self.pre_press) < 0.002
-            if near and speed < self.slow_speed:
-                self.phase = 2
-            else:
-                return self.action_towards(ob, self.pre_press, self.rot)
+            action = self.settle_at(ob, self.pre_press, self.rot, 0.002, self.slow_speed)
+            if action is not None:
+                return action
         if self.phase == 2:
             # hand position along the axis, measured from the cap top; force the hand exerts along the axis
             s = float((ob.hand_pos - ob.button_top) @ ob.axis)
