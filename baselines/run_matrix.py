@@ -107,7 +107,9 @@ def plan(args: argparse.Namespace, matrix: dict[str, Any]) -> list[dict[str, Any
             total = max(1, round(int(config.get("total_timesteps", 100_000)) * args.steps_scale))
             n_envs = int(args.n_envs or config.get("n_envs", 1))
             cpus = args.cpus_per_run or (1 if config.get("vec_env", "subproc") == "dummy" or n_envs == 1 else n_envs)
-            for seed in seeds:
+            # a task may list more seeds for one mode (the headline goal_delta rows): "seeds": {"goal_delta": [...]}
+            mode_seeds = seeds if args.seeds else list(matrix["tasks"][env].get("seeds", {}).get(mode, seeds))
+            for seed in mode_seeds:
                 name = f"{env}_{mode}_s{seed}"
                 out = runs_dir / name
                 argv = ["--env", env, "--action-mode", mode, "--stiffness", f"{low:g}", f"{high:g}",
@@ -124,10 +126,23 @@ def plan(args: argparse.Namespace, matrix: dict[str, Any]) -> list[dict[str, Any
     return runs
 
 
+_STOP = None  # in a local pool worker: the matrix's stop event (set once the matrix is stopping)
+
+
+def _worker_init(stop) -> None:
+    global _STOP
+    _STOP = stop
+
+
 def train_run(spec: dict[str, Any]) -> dict[str, Any]:
     """One run in this (fresh) process: ``train_ppo.main(spec['argv'])`` with its output in the run's log file;
     returns the run's status. Runs in a local pool worker and in a Ray task alike."""
     import traceback
+
+    if _STOP is not None and _STOP.is_set():  # a run the pool had queued before the matrix was stopped
+        return {"name": spec["name"], "status": "not started", "num_timesteps": 0, "total_timesteps": spec["total"],
+                "resumed": False, "wall_s": 0.0, "error": "stopped before it started", "pid": os.getpid(),
+                "node": None}
 
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = "1"
@@ -183,26 +198,52 @@ def run_local(todo: list[dict], jobs: int, report) -> None:
     import concurrent.futures as cf
     import multiprocessing
 
-    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                  max_tasks_per_child=1)
-    futures = {pool.submit(train_run, spec): spec for spec in todo}
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context, max_tasks_per_child=1,
+                                  initializer=_worker_init, initargs=(stop,))
+    # at most `jobs` runs submitted at a time: the pool never holds a queued run, so a stopped matrix has only
+    # running runs to wait for (a queued one would keep the pool's manager thread, and the exit, waiting)
+    pending = list(todo)
+    inflight: dict[Any, dict] = {}
     try:
-        for fut in cf.as_completed(futures):
-            try:
-                report(fut.result())
-            except Exception as exc:  # noqa: BLE001 -- a worker that died (OOM kill, segfault)
-                report({"name": futures[fut]["name"], "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
+        while pending or inflight:
+            while pending and len(inflight) < jobs:
+                spec = pending.pop(0)
+                inflight[pool.submit(train_run, spec)] = spec
+            done, _ = cf.wait(inflight, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                spec = inflight.pop(fut)
+                try:
+                    report(fut.result())
+                except Exception as exc:  # noqa: BLE001 -- a worker that died (OOM kill, segfault)
+                    report({"name": spec["name"], "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
     except BaseException:
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        for process in processes:  # SIGTERM: train_ppo saves the model and run.json, then exits
-            if process.is_alive():
-                os.kill(process.pid, signal.SIGTERM)
+        # the pool's own dict of worker processes: shutdown() drops the pool's reference to it, and its manager
+        # thread adds to it the replacement workers that max_tasks_per_child starts when a worker exits; a run
+        # submitted as the stop came sees the stop event and returns at once
+        stop.set()
+        workers = getattr(pool, "_processes", None) or {}
+        pool.shutdown(wait=False, cancel_futures=True)
+        signalled: set[int] = set()
         deadline = time.monotonic() + STOP_GRACE_S
-        for process in processes:
-            process.join(max(0.0, deadline - time.monotonic()))
+        quiet_since = None
+        while time.monotonic() < deadline:  # SIGTERM: train_ppo saves the model and run.json, then exits
+            alive = [p for p in list(workers.values()) if p.is_alive()]
+            for process in alive:
+                if process.pid not in signalled:
+                    os.kill(process.pid, signal.SIGTERM)
+                    signalled.add(process.pid)
+            if alive:
+                quiet_since = None
+            elif quiet_since is None:
+                quiet_since = time.monotonic()
+            elif time.monotonic() - quiet_since > 0.5:  # no worker, and no replacement starting
+                break
+            time.sleep(0.05)
+        for process in list(workers.values()):
             if process.is_alive():
                 process.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
 

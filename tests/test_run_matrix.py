@@ -38,11 +38,11 @@ import run_matrix  # noqa: E402
 import train_ppo  # noqa: E402
 
 # a tiny PPO: 2 envs x 64 steps per rollout, one epoch
-TINY = json.dumps({"n_steps": 64, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy"})
+TINY = json.dumps({"n_steps": 64, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy", "warm_start": None})  # no BC
 TINY_MATRIX = ["--envs", "ButtonPress-v0", "--modes", "goal_delta", "--n-envs", "2", "--eval-freq", "256",
                "--n-eval-episodes", "1", "--checkpoint-freq", "256", "--override", TINY, "--verbose", "0"]
-SCALE_512 = str(512 / 1_000_000)  # ButtonPress-v0's budget is 1 M env steps
-SCALE_1024 = str(1024 / 1_000_000)
+SCALE_512 = str(512 / 400_000)  # ButtonPress-v0's budget is 0.4 M env steps
+SCALE_1024 = str(1024 / 400_000)
 
 
 def _env() -> dict[str, str]:
@@ -88,22 +88,23 @@ class StopAfterFirstCheckpoint(BaseCallback):
 def test_plan_reads_the_matrix_and_the_budgets_of_the_config_files(tmp_path):
     matrix = run_matrix.load_matrix()
     runs = run_matrix.plan(run_matrix.parse_args(["--runs-dir", str(tmp_path)]), matrix)
-    assert len(runs) == len(matrix["tasks"]) * len(matrix["modes"]) * len(matrix["seeds"]) == 27
+    extra = sum(len(s) - len(matrix["seeds"]) for t in matrix["tasks"].values() for s in t.get("seeds", {}).values())
+    assert len(runs) == len(matrix["tasks"]) * len(matrix["modes"]) * len(matrix["seeds"]) + extra == 29
+    assert [s["seed"] for s in runs if (s["env"], s["mode"]) == ("ButtonPress-v0", "goal_delta")] == [0, 1, 2, 3, 4]
     for spec in runs:
         config = train_ppo.load_config(spec["env"], spec["mode"])
-        assert spec["total"] == config["total_timesteps"]  # 1 M for the button, 0.2 M for knob and door
+        assert spec["total"] == config["total_timesteps"]  # 0.4 M, demonstrations included
         low, high = matrix["tasks"][spec["env"]]["stiffness"]
         args = train_ppo.parse_args(spec["argv"])  # what the run will be called with
         assert (args.env, args.action_mode, args.seed) == (spec["env"], spec["mode"], spec["seed"])
         assert args.stiffness == [low, high] and args.total_timesteps == spec["total"]
         assert args.max_wall_time == matrix["max_wall_time"] and Path(args.out) == tmp_path / spec["name"]
         assert spec["cpus"] == 1  # vec_env "dummy": the 8 envs step in the run's own process
-    assert {s["total"] for s in runs if s["env"] == "ButtonPress-v0"} == {1_000_000}
-    assert {s["total"] for s in runs if s["env"] != "ButtonPress-v0"} == {200_000}
+    assert {s["total"] for s in runs} == {400_000}
     small = run_matrix.plan(run_matrix.parse_args(["--envs", "KnobTurn-v0", "--modes", "goal_delta", "--seeds", "4,5",
                                                    "--steps-scale", "0.01", "--cpus-per-run", "3"]), matrix)
     assert [(s["name"], s["total"], s["cpus"]) for s in small] == [
-        ("KnobTurn-v0_goal_delta_s4", 2000, 3), ("KnobTurn-v0_goal_delta_s5", 2000, 3)]
+        ("KnobTurn-v0_goal_delta_s4", 4000, 3), ("KnobTurn-v0_goal_delta_s5", 4000, 3)]
     with pytest.raises(SystemExit, match="not in the matrix"):
         run_matrix.plan(run_matrix.parse_args(["--envs", "NoSuchTask-v0"]), matrix)
     with pytest.raises(SystemExit, match="unknown action modes"):
@@ -117,7 +118,7 @@ def test_run_all_sh_is_the_matrix_command(tmp_path):
                           capture_output=True, text=True, timeout=120, env={**_env(), "PYTHON": sys.executable})
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = [line for line in proc.stdout.splitlines() if line.startswith("would start: ")]
-    assert len(lines) == 27 and "ButtonPress-v0_goal_delta_s0 (1000000 env steps, 1 CPU)" in lines[0]
+    assert len(lines) == 29 and "ButtonPress-v0_goal_delta_s0 (400000 env steps, 1 CPU)" in lines[0]
     assert not list(tmp_path.iterdir())  # a dry run trains nothing
 
 
@@ -451,3 +452,33 @@ def test_the_matrix_with_a_ray_address_where_no_cluster_answers_exits_2(tmp_path
     assert proc.returncode == 2, proc.stdout + proc.stderr[-2000:]
     assert "run_matrix.py: error: --ray-address 127.0.0.1:1" in proc.stderr
     assert not (tmp_path / "r" / "ButtonPress-v0_goal_delta_s0").exists()  # nothing was started
+
+
+def test_sigterm_stops_the_local_matrix_without_starting_queued_runs(tmp_path):
+    """SIGTERM to the driver: the running run saves and stops, no queued run starts (the pool's replacement
+    worker for ``max_tasks_per_child`` used to take the next queued run), and the driver exits."""
+    import signal
+    import time
+
+    runs = tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, str(BASELINES / "run_matrix.py"), *TINY_MATRIX, "--seeds", "0,1,2",
+                             "--jobs", "1", "--steps-scale", str(200_000 / 400_000), "--runs-dir", str(runs),
+                             "--backend", "local"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(), cwd=ROOT)
+    first = runs / "ButtonPress-v0_goal_delta_s0" / "run.json"  # written just before training starts
+    deadline = time.monotonic() + 120
+    while not first.is_file() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    assert first.is_file(), "the first run never started"
+    time.sleep(2.0)  # into training (its SIGTERM handler is set just before learn)
+    proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise AssertionError("the matrix did not exit within 60 s of SIGTERM") from None
+    assert proc.returncode != 0
+    run = json.loads((runs / "ButtonPress-v0_goal_delta_s0" / "run.json").read_text())
+    assert run["status"] == "stopped", err[-2000:]
+    time.sleep(1.0)  # a replacement worker that had started a run would have made its folder by now
+    assert not (runs / "ButtonPress-v0_goal_delta_s1").exists() and not (runs / "ButtonPress-v0_goal_delta_s2").exists()
