@@ -57,6 +57,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--episodes", type=int, default=20, help="episodes per policy and stiffness value")
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (held apart from training seeds)")
     p.add_argument("--policies", default=",".join(SCRIPTED), help="scripted policies to include ('' for none)")
+    p.add_argument("--env-kwargs", default="{}", metavar="JSON",
+                   help="extra env kwargs for every evaluation episode (default none: the plain registered env; "
+                        "a run's training env_kwargs, e.g. its safety costs, are never carried over)")
     p.add_argument("--stochastic", action="store_true", help="sample PPO actions instead of the mean")
     p.add_argument("--out", default=None, help="CSV file to write")
     return p.parse_args(argv)
@@ -163,8 +166,18 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     run = model_run_config(args.model)
     env_id = args.env or run.get("env", "ButtonPress-v0")
     mode = args.action_mode or run.get("action_mode", "goal_delta")
-    base_kwargs = {k: v for k, v in run.get("env_kwargs", {}).items() if k != "stiffness"}
-    base_kwargs["action_mode"] = mode
+    try:
+        extra = json.loads(args.env_kwargs)
+    except ValueError as exc:
+        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+    if not isinstance(extra, dict) or "action_mode" in extra or args.param in extra:
+        raise SystemExit("--env-kwargs must be a JSON object without action_mode and the --param kwarg")
+    # the plain registered env: only the action mode (the model's format) and the --param value are set; what
+    # training added (the safety costs of the training reward, a stiffness range) is not carried over
+    base_kwargs = {**extra, "action_mode": mode}
+    dropped = sorted(k for k in run.get("env_kwargs", {}) if k not in ("stiffness", "action_mode"))
+    if dropped:
+        print(f"evaluating the registered {env_id} without the run's training kwargs {dropped}", file=sys.stderr)
     values = [float(v) for v in args.stiffness_values.split(",") if v.strip()]
     if args.episodes < 1 or not values:
         raise SystemExit("need --episodes >= 1 and at least one stiffness value")

@@ -9,7 +9,10 @@ For every run directory under ``--runs`` (one with ``run_config.json``; grouped 
   fixed stiffness, plus the scripted moving-goal policy on the same episode seeds.
 
 Writes ``runs.csv`` (one row per run), ``summary.csv`` (mean +- std over seeds), ``held_out.csv``,
-``summary.md`` (markdown tables), ``learning_curves_<ENV>.png`` (mean +- std over seeds per action mode) and
+``targets.csv`` (issue 9's targets per run and held-out stiffness against the scripted moving goal),
+``mode_comparison.json`` (rliable IQM and probability of improvement between action modes, see
+:func:`mode_comparison`), ``summary.md`` (markdown tables), ``learning_curves_<ENV>.png`` (mean +- std over
+seeds per action mode) and
 ``held_out_<ENV>.png`` into ``--out``. ``--replot-held-out`` only redraws the held-out figures from the
 ``held_out.csv`` and ``runs.csv`` already in ``--out``.
 
@@ -216,6 +219,156 @@ def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int,
     return rows
 
 
+# issue 9's targets for a learned policy at every held-out stiffness, against the scripted moving goal there
+TARGET_SUCCESS = {"ButtonPress-v0": 0.9}  # other tasks: DEFAULT_TARGET_SUCCESS
+DEFAULT_TARGET_SUCCESS = 0.8
+PEAK_FORCE_FACTOR = 2.0  # mean peak force <= 2 x the script's
+TORQUE_RATIO_FACTOR = 1.2  # max torque ratio <= 1.2 x the script's
+
+
+def scripted_reference(held: list[dict]) -> dict[tuple[str, float], dict]:
+    """The scripted moving goal's row per (env, stiffness), from its goal_delta block (the reference mode)."""
+    ref = {}
+    for h in held:
+        if h["policy"] == "moving-goal" and (h["action_mode"] == "goal_delta" or (h["env"], h["stiffness"]) not in ref):
+            ref[(h["env"], float(h["stiffness"]))] = h
+    return ref
+
+
+def target_rows(held: list[dict]) -> list[dict]:
+    """One row per PPO run and held-out stiffness: its success, mean peak force and max torque ratio beside the
+    scripted moving goal's, each with its verdict (issue 9: success >= 90 % (button) / 80 %, mean peak force <=
+    2 x, max torque ratio <= 1.2 x the script's)."""
+    ref = scripted_reference(held)
+    rows = []
+    for h in held:
+        if h["policy"] != "ppo":
+            continue
+        s = ref.get((h["env"], float(h["stiffness"])))
+        if s is None:
+            continue
+        need = TARGET_SUCCESS.get(h["env"], DEFAULT_TARGET_SUCCESS)
+        force_bound = PEAK_FORCE_FACTOR * float(s["mean_peak_force"])
+        torque_bound = TORQUE_RATIO_FACTOR * float(s["max_torque_ratio"])
+        ok_success = float(h["success_rate"]) >= need
+        ok_force = float(h["mean_peak_force"]) <= force_bound
+        ok_torque = float(h["max_torque_ratio"]) <= torque_bound
+        rows.append({"env": h["env"], "action_mode": h["action_mode"], "seed": h["seed"],
+                     "stiffness": float(h["stiffness"]), "success_rate": float(h["success_rate"]),
+                     "success_needed": need, "mean_peak_force": float(h["mean_peak_force"]),
+                     "scripted_mean_peak_force": float(s["mean_peak_force"]), "peak_force_bound": force_bound,
+                     "max_torque_ratio": float(h["max_torque_ratio"]),
+                     "scripted_max_torque_ratio": float(s["max_torque_ratio"]), "torque_ratio_bound": torque_bound,
+                     "mean_time_to_success": h.get("mean_time_to_success"),
+                     "scripted_time_to_success": s.get("mean_time_to_success"),
+                     "success_ok": ok_success, "force_ok": ok_force, "torque_ok": ok_torque,
+                     "all_ok": ok_success and ok_force and ok_torque})
+    return rows
+
+
+def targets_markdown(rows: list[dict]) -> str:
+    """Per task and action mode: the runs meeting every target at every held-out stiffness, and a cell per run
+    and stiffness (success / mean peak force / max torque ratio, failed bounds marked)."""
+    import pandas as pd
+
+    if not rows:
+        return ""
+    df = pd.DataFrame(rows)
+    lines = ["Targets at every held-out stiffness, against the scripted moving goal there (success >= 90 % on "
+             "the button, 80 % on knob and door; mean peak force <= 2 x, max torque ratio <= 1.2 x the script's). "
+             "Cell: success / mean peak force (N; knob: N m about its axis) / max torque ratio; "
+             "a failed bound is marked **bold**.", ""]
+    for (env_id, mode), g in df.groupby(["env", "action_mode"], sort=False):
+        ks = sorted(g["stiffness"].unique())
+        seeds = sorted(int(x) for x in g["seed"].unique())
+        passed = [sd for sd in seeds if g[g["seed"] == sd]["all_ok"].all()]
+        lines.append(f"**{env_id} / {mode}: {len(passed)} of {len(seeds)} seeds meet every target**")
+        lines.append("")
+        lines.append("| run | " + " | ".join(f"k = {k:g}" for k in ks) + " |")
+        lines.append("|---|" + "---|" * len(ks))
+        first = g[g["seed"] == seeds[0]].set_index("stiffness")
+        lines.append("| scripted moving goal (bounds) | " + " | ".join(
+            f"{first.loc[k, 'scripted_mean_peak_force']:.2f} N ({first.loc[k, 'peak_force_bound']:.2f}) / "
+            f"{first.loc[k, 'scripted_max_torque_ratio']:.3f} ({first.loc[k, 'torque_ratio_bound']:.3f})"
+            for k in ks) + " |")
+        for sd in seeds:
+            r = g[g["seed"] == sd].set_index("stiffness")
+            cells = []
+            for k in ks:
+                x = r.loc[k]
+
+                def mark(text, ok):
+                    return text if ok else f"**{text}**"
+
+                cells.append(" / ".join([mark(f"{x['success_rate']:.0%}", x["success_ok"]),
+                                         mark(f"{x['mean_peak_force']:.2f}", x["force_ok"]),
+                                         mark(f"{x['max_torque_ratio']:.3f}", x["torque_ok"])]))
+            lines.append(f"| seed {sd} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def _iqm(estimate: dict, percent: bool = False) -> str:
+    point, low, high = estimate["iqm"]
+    return f"{point:.0%} [{low:.0%}, {high:.0%}]" if percent else f"{point:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def mode_comparison(held: list[dict], seeds: list[int] | None = None, reps: int = 2000) -> tuple[dict, str]:
+    """rliable over seeds: per task and pooled over the tasks, the IQM (95 % stratified bootstrap interval) of
+    the success rate and of two safety scores per held-out stiffness -- the mean peak force and the max torque
+    ratio, each divided by the scripted moving goal's there (1 = as gentle as the script) -- per action mode,
+    and the probability that goal_delta improves on each other mode (success). ``seeds``: the runs compared
+    (an equal budget and number of runs per mode)."""
+    import rl_stats
+
+    ref = scripted_reference(held)
+    ppo = [h for h in held if h["policy"] == "ppo" and (seeds is None or int(h["seed"]) in seeds)]
+    envs = sorted({h["env"] for h in ppo})
+    modes = [m for m in MODES if any(h["action_mode"] == m for h in ppo)]
+
+    def matrix(env_ids, mode, score):
+        cols = sorted({(h["env"], float(h["stiffness"])) for h in ppo if h["env"] in env_ids})
+        run_seeds = sorted({int(h["seed"]) for h in ppo if h["action_mode"] == mode and h["env"] in env_ids})
+        table = {(h["env"], float(h["stiffness"]), int(h["seed"])): h for h in ppo if h["action_mode"] == mode}
+        out = np.full((len(run_seeds), len(cols)), np.nan)
+        for i, sd in enumerate(run_seeds):
+            for j, (e, k) in enumerate(cols):
+                h = table.get((e, k, sd))
+                if h is not None:
+                    out[i, j] = score(h, ref[(e, k)])
+        return out[~np.isnan(out).any(1)]
+
+    scores = {"success": lambda h, s: float(h["success_rate"]),
+              "peak force / script": lambda h, s: float(h["mean_peak_force"]) / max(float(s["mean_peak_force"]), 1e-9),
+              "torque ratio / script": lambda h, s: float(h["max_torque_ratio"]) / float(s["max_torque_ratio"])}
+    result: dict[str, Any] = {}
+    lines = ["Action modes at an equal budget (rliable: IQM over runs x held-out stiffness values, 95 % stratified "
+             f"bootstrap interval, {reps} resamples; seeds {seeds if seeds else 'all'}). Safety scores: the run's "
+             "mean peak force and max torque ratio at a stiffness divided by the scripted moving goal's there "
+             "(1 = as gentle as the script; lower is gentler). P(goal_delta > X): probability of improvement "
+             "in success.", "",
+             "| tasks | action mode | runs | success IQM | peak force / script IQM | torque ratio / script IQM "
+             "| P(goal_delta > mode), success |", "|---|---|---|---|---|---|---|"]
+    for label, env_ids in [*[(e, [e]) for e in envs], ("all three", envs)]:
+        per_mode = {m: {name: matrix(env_ids, m, fn) for name, fn in scores.items()} for m in modes}
+        per_mode = {m: v for m, v in per_mode.items() if len(v["success"])}
+        estimates = {name: rl_stats.interval_estimates({m: v[name] for m, v in per_mode.items()}, reps=reps)
+                     for name in scores}
+        others = [m for m in per_mode if m != "goal_delta"]
+        poi = (rl_stats.probability_of_improvement({m: v["success"] for m, v in per_mode.items()},
+                                                   [("goal_delta", m) for m in others], reps=reps)
+               if "goal_delta" in per_mode else {})
+        result[label] = {"estimates": estimates, "probability_of_improvement": {f"goal_delta>{y}": v for (_, y), v
+                                                                                in poi.items()}}
+        for m in per_mode:
+            p = poi.get(("goal_delta", m))
+            lines.append(f"| {label} | {m} | {len(per_mode[m]['success'])} | {_iqm(estimates['success'][m], True)} "
+                         f"| {_iqm(estimates['peak force / script'][m])} "
+                         f"| {_iqm(estimates['torque ratio / script'][m])} "
+                         f"| {f'{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]' if p else '-'} |")
+    return result, "\n".join(lines) + "\n"
+
+
 def markdown(runs: list[dict[str, Any]], held: list[dict], threshold: float) -> str:
     lines = [f"| task | action mode | seeds | env steps per run | success at the end | steps to {threshold:.0%} "
              f"| wall-clock to {threshold:.0%} | runs reaching {threshold:.0%} |",
@@ -267,6 +420,9 @@ def main(argv: list[str] | None = None) -> str:
                         "omit to skip the held-out evaluation")
     p.add_argument("--episodes", type=int, default=20, help="held-out episodes per policy and stiffness")
     p.add_argument("--seed", type=int, default=1000, help="first held-out episode seed")
+    p.add_argument("--compare-seeds", default="0,1,2",
+                   help="training seeds the action-mode comparison uses (an equal number of runs per mode; '' all)")
+    p.add_argument("--bootstrap-reps", type=int, default=2000, help="rliable bootstrap resamples")
     p.add_argument("--replot-held-out", action="store_true",
                    help="only redraw the held-out figures in --out from its held_out.csv and runs.csv (no runs needed)")
     args = p.parse_args(argv)
@@ -311,6 +467,16 @@ def main(argv: list[str] | None = None) -> str:
         if any(h["env"] == env_id for h in held):
             plot_held_out(held, env_id, _training_range(group[0]["stiffness"]), out / f"held_out_{env_id}.png")
     text = markdown(runs, held, args.threshold)
+    if held:
+        targets = target_rows(held)
+        if targets:
+            pd.DataFrame(targets).to_csv(out / "targets.csv", index=False)
+            text += "\n" + targets_markdown(targets)
+        if len({h["action_mode"] for h in held if h["policy"] == "ppo"}) > 1:
+            seeds = [int(v) for v in args.compare_seeds.split(",")] if args.compare_seeds else None
+            comparison, table = mode_comparison(held, seeds, reps=args.bootstrap_reps)
+            (out / "mode_comparison.json").write_text(json.dumps(comparison, indent=2) + "\n")
+            text += "\n" + table
     (out / "summary.md").write_text(text)
     print(text)
     return text

@@ -34,7 +34,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
-            "torch_threads", "normalize", "vec_env")
+            "torch_threads", "normalize", "vec_env", "warm_start")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -377,7 +377,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
     resolved = {"env": args.env, "action_mode": args.action_mode, "env_kwargs": env_kwargs, "seed": args.seed,
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
                 "checkpoint_freq": ckpt_freq, "normalize": run.get("normalize"), "vec_env": vec_kind,
-                "ppo": ppo_kwargs,
+                "warm_start": run.get("warm_start"), "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
                 "command": ["python", "baselines/train_ppo.py", *(sys.argv[1:] if argv is None else argv)]}
@@ -451,6 +451,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             pass
         logger = Logger(str(out), formats)
 
+        warm_wall = 0.0
         if latest is not None:
             model = PPO.load(ckpt_dir / latest["model"], env=env, device="cpu")  # parameters + optimiser state
             model.verbose = args.verbose
@@ -459,9 +460,19 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 restore_rng_state({**state["rng"], "envs": state["eval_rng"]}, eval_env)
         else:
             model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
+            if run.get("warm_start"):  # behaviour cloning from a script; its env steps count towards the budget
+                from warm_start import warm_start
+
+                warm_wall = time.perf_counter()
+                model.num_timesteps = warm_start(model, env, args.env, env_kwargs, run["warm_start"], args.seed, out,
+                                                 gamma=ppo_kwargs.get("gamma", 0.99))
+                warm_wall = time.perf_counter() - warm_wall
+                if model.num_timesteps >= total:
+                    print(f"warning: the warm start used {model.num_timesteps} env steps, the whole budget of {total}: "
+                          "no PPO update follows", file=sys.stderr, flush=True)
         model.set_logger(logger)
         start_step = int(model.num_timesteps)
-        wall_offset = float(state["wall_s"]) if state else 0.0
+        wall_offset = float(state["wall_s"]) if state else warm_wall  # the warm start is part of the run's time
         start = time.perf_counter()
         record = previous if (previous and latest is not None) else {}
         sessions = list(record.get("sessions", []))
@@ -483,7 +494,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             _write_json(out / RUN_FILE, status)
 
         write_status()
-        if start_step:
+        if latest is not None:
             print(f"resuming {out} from checkpoints/{latest['model']} ({start_step} of {total} env steps)", flush=True)
         checkpoint = ResumeCheckpoint(ckpt_dir, ckpt_freq, lambda saved: write_status(
             num_timesteps=saved["step"], last_checkpoint=f"checkpoints/{saved['model']}", wall_s=wall_s()), wall_s,
@@ -491,7 +502,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(eval_freq // n_envs, 1),
                                   log_path=str(out / "eval"), best_model_save_path=str(out), deterministic=True,
                                   verbose=0)
-        if start_step:
+        if latest is not None:
             _restore_eval_history(evaluation, out / "eval" / "evaluations.npz", start_step)
             evaluation.n_calls = start_step // n_envs  # the evaluation schedule counts vector steps since step 0
         extra = list(callbacks or [])
@@ -510,7 +521,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 model.learn(total_timesteps=total - start_step, callback=callback_list, progress_bar=False,
                             reset_num_timesteps=False)
             outcome = "finished" if model.num_timesteps >= total else "stopped"
-            if outcome == "finished" and checkpoint.last_saved != model.num_timesteps:
+            if outcome == "finished" and start_step < total and checkpoint.last_saved != model.num_timesteps:
                 checkpoint.save()  # the end is a rollout boundary: a later, larger --total-timesteps resumes here
         except BaseException:
             outcome = "stopped"

@@ -14,6 +14,7 @@ documentation (Gymnasium's convention: the class docstring is the documentation)
 from __future__ import annotations
 
 import math
+import textwrap
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -76,6 +77,17 @@ def fill_docstring(doc: str | None, task_class: type[Task] | None = None) -> str
     indent = "\n    "
     doc = (doc.replace("{shared observation rows}", indent.join(SHARED_OBSERVATION_ROWS))
            .replace("{common argument rows}", indent.join(COMMON_ARGUMENT_ROWS)))  # fmt: skip
+    if "{safety costs}" in doc:
+        states_force = task_class is not None and task_class.needed_force is not Task.needed_force
+        text = (f"Optional safety costs, 0 by default (costs, not shaping: they do not telescope): ``reward -= force + "
+                f"torque`` with ``force = force_penalty * min(1, max(0, F - F_need - {FORCE_MARGIN:g} N) / "
+                f"{FORCE_SCALE:g} N)`` (F the step's peak contact force, F_need ``Task.needed_force()`` from the "
+                "true, hidden properties" + ("" if states_force else "; this task states none, so ``force_penalty`` "
+                                             "charges nothing") + ") and ``torque = torque_penalty * min(1, max(0, "
+                "max_torque_ratio - 1))`` for commanding beyond a peak torque; in ``info[\"reward_force\"]``, "
+                "``[\"reward_torque\"]``. The PPO baselines train with ``force_penalty=1, torque_penalty=10`` and "
+                "are evaluated without them (``baselines/README.md``).")
+        doc = doc.replace("{safety costs}", textwrap.fill(text, 108, break_on_hyphens=False).replace("\n", indent))
     if task_class is not None and "{action space}" in doc:
         text = action_space_doc(task_class.task_box, task_class.grasp is not None)
         doc = doc.replace("{action space}", text.replace("\n", indent))

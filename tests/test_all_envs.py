@@ -222,8 +222,12 @@ def test_the_docstring_documents_this_envs_action_space(env_id):
     this env's real sizes and box, and no placeholder is left anywhere."""
     env = gym.make(env_id)
     doc = type(env.unwrapped).__doc__
-    for placeholder in ("{action space}", "{shared observation rows}", "{common argument rows}"):
+    for placeholder in ("{action space}", "{shared observation rows}", "{common argument rows}", "{safety costs}"):
         assert placeholder not in doc
+    rewards = " ".join(doc[doc.index("## Rewards"):doc.index("## Success")].split())  # wrapped lines joined
+    assert 'info["reward_force"]' in rewards and "torque_penalty" in rewards  # the optional safety costs
+    states_force = env.unwrapped.task.needed_force() is not None
+    assert ("so ``force_penalty`` charges nothing" in rewards) == (not states_force)
     section = doc[doc.index("## Action Space"):doc.index("## Observation Space")]
     n = env.action_space.shape[0]
     assert f"``goal_delta`` (default): ``Box(-1, 1, ({n},))``" in section

@@ -149,7 +149,8 @@ def test_ppo_smoke_train_save_load_evaluate(tmp_path):
         "--env", "ButtonPress-v0", "--action-mode", "goal_delta", "--stiffness", "100", "800",
         "--total-timesteps", "2000", "--seed", "0", "--n-envs", "2", "--out", str(out),
         "--eval-freq", "1000", "--n-eval-episodes", "2", "--checkpoint-freq", "1000", "--verbose", "0",
-        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 2, "vec_env": "dummy"}),
+        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 2, "vec_env": "dummy",
+                                  "warm_start": None}),
     ])
     assert final.is_file()
     assert (out / "progress.csv").is_file()
@@ -193,7 +194,8 @@ def test_saved_observation_statistics_are_applied_at_evaluation(tmp_path):
     final = train_ppo.main([
         "--env", "ButtonPress-v0", "--total-timesteps", "512", "--n-envs", "2", "--out", str(out),
         "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0",
-        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy"}),
+        "--override", json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy",
+                                  "warm_start": None}),
     ])
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 

@@ -68,6 +68,7 @@ class ButtonPressTask(Task):
     bounded penalty for commanding beyond 90 % of a peak torque. ``info["reward_shaping"]``,
     ``info["reward_success"]``, ``info["reward_ctrl"]`` hold the terms and ``info["reward_potential"]`` Phi.
     ``sparse``: 1 on the success step, else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     ``info["pressed"]`` latches once the button's travel has reached 95 % of its full travel (checked
@@ -99,6 +100,8 @@ class ButtonPressTask(Task):
     * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
       ``stiffness`` must be > 0, ``travel`` >= 1 mm, ``button_pos_range`` <= 0.1 m; booleans and strings are
       refused as numbers.)
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "button_press.xml"

@@ -81,6 +81,7 @@ class DoorOpenTask(Task):
     0.9))`` and the per-step cost ``arc = min(1, arc_deviation / 0.05 m)`` while grasped. The terms are in
     ``info["reward_<term>"]`` (shaping, success, ctrl, arc, potential). ``sparse``: 1 on the success step,
     else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     At the target and held, within the torque limits (thesis §5.2.3): the door angle is at least
@@ -127,6 +128,8 @@ class DoorOpenTask(Task):
       and held for ``hold_time`` = 0.5 s within the torque limits; before, one env step at the target while
       grasped was enough, and ``hold_time=0`` restores that rule: with a truly stationary goal the door
       overshoots the target and settles short of it, which the old rule counted as a success.)
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "door_open.xml"

@@ -111,6 +111,7 @@ class DrawerPullTask(Task):
     (``open`` = opening / (0.95 travel), clipped to [0, 1]); ``ctrl = 0.1 min(1, max(0, max_torque_ratio -
     0.9))``. The terms are in ``info["reward_shaping"]``, ``["reward_success"]``, ``["reward_ctrl"]``,
     ``["reward_potential"]``. ``sparse``: 1 on the success step, else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     The drawer is open at least 95 % of ``travel`` while the hand holds the handle (``info["grasped"]``), at
@@ -149,6 +150,8 @@ class DrawerPullTask(Task):
 
     ## Version History
     * v0: initial release.
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "drawer_pull.xml"

@@ -106,6 +106,7 @@ class KnobTurnTask(Task):
     (``turn`` = knob angle / range); ``ctrl = 0.1 min(1, max(0, max_torque_ratio - 0.9))``. The terms are in
     ``info["reward_shaping"]``, ``["reward_success"]``, ``["reward_ctrl"]``, ``["reward_potential"]``.
     ``sparse``: 1 on the success step, else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     The knob angle is at least 95 % of its range (``turned_fraction``) while the knob is grasped, at the end of
@@ -140,6 +141,8 @@ class KnobTurnTask(Task):
     ## Version History
     * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
       ``stiffness`` must be > 0; booleans and strings are refused as numbers.)
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "knob_turn.xml"

@@ -166,6 +166,7 @@ class SwitchToggleTask(Task):
     ``clearance`` the probe tip's distance from the paddle. ``ctrl = 0.1 min(1, max(0, max_torque_ratio -
     0.9))``. ``info["reward_shaping"]``, ``info["reward_success"]``, ``info["reward_ctrl"]`` hold the terms
     and ``info["reward_potential"]`` Phi. ``sparse``: 1 on the success step, else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     ``info["toggled"]`` latches once the rocker angle has reached 90 % of the half throw (checked every physics
@@ -197,6 +198,8 @@ class SwitchToggleTask(Task):
 
     ## Version History
     * v0: initial release.
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "switch_toggle.xml"

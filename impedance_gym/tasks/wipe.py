@@ -92,6 +92,7 @@ class WipeTask(Task):
     observation; ``success`` = 1 on the success step; ``ctrl = 0.1 min(1, max(0, max_torque_ratio - 0.9))``.
     ``info["reward_shaping"]``, ``info["reward_success"]``, ``info["reward_ctrl"]`` hold the terms and
     ``info["reward_potential"]`` Phi. ``sparse``: 1 on the success step, else 0.
+    {safety costs}
 
     ## Success (``info["is_success"]``)
     The stroke is tracked per env step in 1 mm bins: a bin counts as wiped when the tip passed over it
@@ -134,6 +135,8 @@ class WipeTask(Task):
 
     ## Version History
     * v0: initial release.
+    * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
+      rewards are unchanged; the PPO baselines train with them).
     """
 
     scene_file = "wipe.xml"

@@ -1,0 +1,149 @@
+"""The behaviour-cloning warm start of the PPO baselines (baselines/warm_start.py) and the plain evaluation env.
+
+Needs the ``[rl]`` extra; skipped without it.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_NEEDS = "the PPO baselines need the [rl] extra (torch, stable-baselines3): pip install '.[rl]'"
+pytest.importorskip("torch", reason=_NEEDS)
+pytest.importorskip("stable_baselines3", reason=_NEEDS)
+
+import gymnasium  # noqa: E402
+
+import impedance_gym  # noqa: E402, F401
+from impedance_gym.evaluation.episodes import run_episode  # noqa: E402
+from impedance_gym.policies import make_policy  # noqa: E402
+
+BASELINES = Path(__file__).resolve().parents[1] / "baselines"
+sys.path.insert(0, str(BASELINES))
+
+import evaluate_policy  # noqa: E402
+import train_ppo  # noqa: E402
+import warm_start  # noqa: E402
+
+SMALL = {"episodes": 3, "epochs": 40, "dagger_rounds": 1, "dagger_episodes": 1, "noise": 0.0}
+PPO_SMALL = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy"}
+
+
+def test_settings_are_checked():
+    assert warm_start.settings(True) == warm_start.DEFAULTS
+    assert warm_start.settings({"episodes": 5})["episodes"] == 5
+    for bad, match in (({"episode": 5}, "unknown keys"), ({"episodes": 0}, ">= 1"), ({"epochs": 1.5}, "integer"),
+                       ({"dagger_rounds": True}, "integer"), ({"noise": 2.0}, "noise"), ({"noise": "x"}, "noise")):
+        with pytest.raises(SystemExit, match=match):
+            warm_start.settings(bad)
+
+
+def test_a_noiseless_demonstration_is_the_scripted_episode():
+    """Script acting, no noise: the recorded episode is the script's own (same actions, same length)."""
+    env = gymnasium.make("ButtonPress-v0", stiffness=300.0)
+    try:
+        demo = warm_start.rollout(env, make_policy("moving-goal", env), seed=11)
+        reference = run_episode(env, make_policy("moving-goal", env), 11, record=True)
+    finally:
+        env.close()
+    assert demo["success"] and reference.is_success
+    assert len(demo["rewards"]) == reference.steps == len(demo["obs"]) == len(demo["actions"])
+    np.testing.assert_allclose(demo["rewards"].sum(), reference.episode_return, rtol=1e-12)
+
+
+def test_dart_noise_perturbs_the_driving_action_but_not_the_labels():
+    env = gymnasium.make("ButtonPress-v0", stiffness=300.0)
+    try:
+        clean = warm_start.rollout(env, make_policy("moving-goal", env), seed=11)
+        noisy = warm_start.rollout(env, make_policy("moving-goal", env), seed=11, noise=0.3,
+                                   rng=np.random.default_rng(0))
+        # relabel the noisy episode's observations with a fresh script fed the same observations: same labels
+        expert = make_policy("moving-goal", env)
+        obs, info = env.reset(seed=11)
+        assert np.array_equal(obs, noisy["obs"][0])
+    finally:
+        env.close()
+    assert not np.array_equal(clean["obs"][5:10], noisy["obs"][5:10])  # the noise moved the arm
+    assert np.all(np.abs(noisy["actions"]) <= 1.0)
+    np.testing.assert_array_equal(noisy["actions"][0], np.clip(expert(noisy["obs"][0], info), -1, 1))
+
+
+def test_behaviour_cloning_fits_the_script_and_counts_its_steps(tmp_path):
+    """A fresh PPO's mean action moves onto the script's labels; the VecNormalize statistics start from the
+    demonstrations; every demonstration step is counted; warm_start.json records it."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    kwargs = {"stiffness": (100.0, 800.0)}
+    venv = VecNormalize(make_vec_env("ButtonPress-v0", n_envs=1, env_kwargs=kwargs, vec_env_cls=DummyVecEnv))
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs={"net_arch": [64, 64]})
+    env = gymnasium.make("ButtonPress-v0", **kwargs)
+    demos = [warm_start.rollout(env, make_policy("moving-goal", env), seed=warm_start.DEMO_SEED_BASE + i)
+             for i in range(SMALL["episodes"])]
+    env.close()
+
+    def mse() -> float:
+        with torch.no_grad():
+            obs = np.concatenate([venv.normalize_obs(d["obs"]) for d in demos]).astype(np.float32)
+            mean = model.policy.get_distribution(torch.as_tensor(obs)).distribution.mean.numpy()
+        return float(np.mean((mean - np.concatenate([d["actions"] for d in demos])) ** 2))
+
+    steps = warm_start.warm_start(model, venv, "ButtonPress-v0", kwargs, SMALL, seed=0, out=tmp_path)
+    record = json.loads((tmp_path / "warm_start.json").read_text())
+    demo_steps = sum(len(d["rewards"]) for d in demos)
+    assert record["rounds"][0]["steps"] == demo_steps  # the same seeds: the same demonstrations
+    assert steps == record["steps"] == demo_steps + record["rounds"][1]["steps"]
+    assert record["rounds"][1]["driver"] == "network" and record["rounds"][0]["success"] == 1.0
+    assert venv.obs_rms.count == pytest.approx(demo_steps + 1e-4)  # the statistics of the demonstrations only
+    # the fit: far closer to the labels than an untrained network (whose mean actions are ~0)
+    untrained = float(np.mean(np.concatenate([d["actions"] for d in demos]) ** 2))
+    assert mse() < 0.2 * untrained
+    venv.close()
+
+
+def test_train_ppo_runs_the_warm_start_inside_the_budget(tmp_path):
+    out = tmp_path / "run"
+    train_ppo.main(["--env", "ButtonPress-v0", "--stiffness", "100", "800", "--total-timesteps", "1500",
+                    "--n-envs", "2", "--out", str(out), "--eval-freq", "100000", "--checkpoint-freq", "100000",
+                    "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": {"episodes": 2,
+                                                                                           "epochs": 2}})])
+    demo = json.loads((out / "warm_start.json").read_text())["steps"]
+    run = json.loads((out / "run.json").read_text())
+    assert 0 < demo < 1500
+    assert run["status"] == "finished" and 1500 <= run["num_timesteps"] < 1500 + 128  # demonstrations included
+    assert json.loads((out / "run_config.json").read_text())["warm_start"] == {"episodes": 2, "epochs": 2}
+
+
+def test_evaluation_runs_the_plain_registered_env(tmp_path, monkeypatch):
+    """A model trained with the safety costs in its reward is evaluated on the registered env: only the action
+    mode and the held-out value are passed to gymnasium.make."""
+    out = tmp_path / "run"
+    final = train_ppo.main(["--env", "ButtonPress-v0", "--stiffness", "100", "800", "--total-timesteps", "128",
+                            "--n-envs", "2", "--out", str(out), "--eval-freq", "100000", "--checkpoint-freq",
+                            "100000", "--verbose", "0", "--override", json.dumps(
+                                {**PPO_SMALL, "warm_start": None,
+                                 "env_kwargs": {"force_penalty": 1.0, "torque_penalty": 2.0}})])
+    assert json.loads((out / "run_config.json").read_text())["env_kwargs"]["force_penalty"] == 1.0
+    made = []
+    real_make = gymnasium.make
+
+    def recording_make(env_id, **kwargs):
+        made.append((env_id, kwargs))
+        return real_make(env_id, **kwargs)
+
+    monkeypatch.setattr(gymnasium, "make", recording_make)
+    evaluate_policy.main(["--model", str(final), "--stiffness-values", "50,1600", "--episodes", "1",
+                          "--policies", "moving-goal"])
+    assert made == [("ButtonPress-v0", {"action_mode": "goal_delta", "stiffness": k}) for k in (50.0, 1600.0)] * 2
+    env = real_make(made[0][0], **made[0][1])
+    assert env.unwrapped.force_penalty == 0.0 and env.unwrapped.torque_penalty == 0.0  # the registered defaults
+    env.close()
+    with pytest.raises(SystemExit, match="env-kwargs"):
+        evaluate_policy.main(["--model", str(final), "--episodes", "1", "--env-kwargs", '{"stiffness": 5}'])
