@@ -34,7 +34,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
-            "torch_threads", "normalize", "vec_env", "warm_start")
+            "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -377,7 +377,9 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
     resolved = {"env": args.env, "action_mode": args.action_mode, "env_kwargs": env_kwargs, "seed": args.seed,
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
                 "checkpoint_freq": ckpt_freq, "normalize": run.get("normalize"), "vec_env": vec_kind,
-                "warm_start": run.get("warm_start"), "ppo": ppo_kwargs,
+                "warm_start": run.get("warm_start"), "rank_env_kwargs": run.get("rank_env_kwargs"),
+                "force_cost": run.get("force_cost"),
+                "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
                 "command": ["python", "baselines/train_ppo.py", *(sys.argv[1:] if argv is None else argv)]}
@@ -415,9 +417,23 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         # make_vec_env wraps each env in Monitor (writing <out>/monitor/<rank>.monitor.csv with is_success)
         # "module:id" so that forkserver/spawn workers import impedance_gym (and register the ids) themselves
         env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
-        env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
-                           monitor_dir=str(out / "monitor"),
-                           monitor_kwargs={"info_keywords": ("is_success",), "override_existing": state is None})
+        monitor_kwargs = {"info_keywords": ("is_success",), "override_existing": state is None}
+        rank_kwargs = run.get("rank_env_kwargs") or []
+        from wrappers import ContactForceCost, check_force_cost
+
+        force_cost = check_force_cost(run["force_cost"]) if run.get("force_cost") else None
+
+        def wrap(e):  # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
+            return ContactForceCost(e, **force_cost) if force_cost else e
+
+        if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
+            env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
+                                     out / "monitor", monitor_kwargs, wrap) for rank in range(n_envs)])
+            env.seed(args.seed)
+        else:
+            env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
+                               monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
+                               wrapper_class=ContactForceCost if force_cost else None, wrapper_kwargs=force_cost)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])
@@ -465,7 +481,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
 
                 warm_wall = time.perf_counter()
                 model.num_timesteps = warm_start(model, env, args.env, env_kwargs, run["warm_start"], args.seed, out,
-                                                 gamma=ppo_kwargs.get("gamma", 0.99))
+                                                 gamma=ppo_kwargs.get("gamma", 0.99), rank_kwargs=rank_kwargs,
+                                                 wrap=wrap)
                 warm_wall = time.perf_counter() - warm_wall
                 if model.num_timesteps >= total:
                     print(f"warning: the warm start used {model.num_timesteps} env steps, the whole budget of {total}: "
@@ -545,6 +562,24 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             env.close()
             eval_env.close()
         return final
+
+
+def _rank_env(env_id: str, rank: int, seed: int, kwargs: dict, monitor_dir: Path, monitor_kwargs: dict, wrap):
+    """What ``make_vec_env`` builds for env ``rank`` (action space seeded ``seed + rank``, a Monitor writing
+    ``<monitor_dir>/<rank>.monitor.csv``), with this env's own kwargs."""
+
+    def init():
+        import gymnasium
+        from stable_baselines3.common.monitor import Monitor
+
+        import impedance_gym  # noqa: F401
+
+        env = gymnasium.make(env_id, **kwargs)
+        env.action_space.seed(seed + rank)
+        monitor_dir.mkdir(parents=True, exist_ok=True)
+        return wrap(Monitor(env, filename=str(monitor_dir / str(rank)), **monitor_kwargs))
+
+    return init
 
 
 def _same_training(old: dict, new: dict) -> list[str]:

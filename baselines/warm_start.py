@@ -159,10 +159,15 @@ def fit(model, episodes: list[dict[str, Any]], normalize, reward_scale: float, g
 
 
 def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dict[str, Any] | bool, seed: int,
-               out: str | Path, gamma: float = 0.99) -> int:  # fmt: skip
+               out: str | Path, gamma: float = 0.99, rank_kwargs: list[dict] | None = None,
+               wrap=None) -> int:  # fmt: skip
     """Fit ``model`` (a fresh SB3 PPO) to the scripted policy; returns the env steps used.
 
-    ``venv``: the training VecEnv (a VecNormalize whose statistics are initialised here, or a plain VecEnv)."""
+    ``venv``: the training VecEnv (a VecNormalize whose statistics are initialised here, or a plain VecEnv).
+    ``rank_kwargs``: the training envs' own extra kwargs (``rank_env_kwargs``); episode i is run in an env with
+    ``rank_kwargs[i % len]``, so the demonstrations cover what PPO trains on. ``wrap``: the training envs'
+    reward wrappers (``baselines/wrappers.py``), applied to the demonstration envs too (their rewards train the
+    value head)."""
     import gymnasium
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
@@ -174,14 +179,18 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
-    env = gymnasium.make(env_id.split(":")[-1], **env_kwargs)
-    expert = make_policy(cfg["policy"], env)
+    variants = [{**env_kwargs, **extra} for extra in (rank_kwargs or [{}])]
+    envs = [gymnasium.make(env_id.split(":")[-1], **kw) for kw in variants]
+    if wrap is not None:
+        envs = [wrap(e) for e in envs]
+    experts = [make_policy(cfg["policy"], e) for e in envs]
     norm = venv if isinstance(venv, VecNormalize) else None
     next_seed = DEMO_SEED_BASE + 10_000 * int(seed)
     record: dict[str, Any] = {"settings": cfg, "rounds": []}
     episodes: list[dict[str, Any]] = []
     try:
-        for _ in range(cfg["episodes"]):
+        for i in range(cfg["episodes"]):
+            env, expert = envs[i % len(envs)], experts[i % len(envs)]
             episodes.append({**rollout(env, expert, next_seed, noise=float(cfg["noise"]), rng=rng), "expert": True})
             next_seed += 1
         if norm is not None:
@@ -201,7 +210,8 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
 
         for r in range(1, cfg["dagger_rounds"] + 1):
             batch = []
-            for _ in range(cfg["dagger_episodes"]):
+            for i in range(cfg["dagger_episodes"]):
+                env, expert = envs[i % len(envs)], experts[i % len(envs)]
                 batch.append({**rollout(env, expert, next_seed, learner=learner), "expert": False})
                 next_seed += 1
             episodes.extend(batch)
@@ -210,7 +220,8 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
                                      "steps": int(sum(len(e["rewards"]) for e in batch)),
                                      "success": float(np.mean([e["success"] for e in batch])), **losses})
     finally:
-        env.close()
+        for env in envs:
+            env.close()
     steps = int(sum(len(e["rewards"]) for e in episodes))
     record.update(steps=steps, labelled_steps=steps, wall_s=time.perf_counter() - started,
                   seeds=[DEMO_SEED_BASE + 10_000 * int(seed), next_seed - 1])

@@ -147,3 +147,64 @@ def test_evaluation_runs_the_plain_registered_env(tmp_path, monkeypatch):
     env.close()
     with pytest.raises(SystemExit, match="env-kwargs"):
         evaluate_policy.main(["--model", str(final), "--episodes", "1", "--env-kwargs", '{"stiffness": 5}'])
+
+
+def test_contact_force_cost_wrapper_charges_the_steps_peak_force():
+    import wrappers
+
+    env = wrappers.ContactForceCost(gymnasium.make("ButtonPress-v0", stiffness=400.0), threshold=0.5, scale=2.0,
+                                    weight=10.0)
+    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+    try:
+        policy = make_policy("moving-goal", plain)
+        (obs, info), _ = env.reset(seed=3), plain.reset(seed=3)
+        charged = 0
+        for _ in range(300):
+            action = policy(obs, info)
+            obs, reward, term, trunc, info = env.step(action)
+            _, plain_reward, *_ = plain.step(action)
+            force = env.unwrapped.sim.step_peak_force
+            expected = 10.0 * min(1.0, max(0.0, force - 0.5) / 2.0)
+            assert info["reward_contact_force"] == pytest.approx(expected, abs=1e-12)
+            assert reward == pytest.approx(plain_reward - expected, abs=1e-12)  # the same episode, less the cost
+            charged += expected > 0
+            if term or trunc:
+                break
+        assert charged > 0  # the press pushes more than 0.5 N
+    finally:
+        env.close()
+        plain.close()
+    for bad in ({"threshold": 1.0}, {"threshold": 1, "scale": 0, "weight": 1}, {"threshold": -1, "scale": 1,
+                                                                                  "weight": 1}):
+        with pytest.raises(SystemExit, match="force_cost"):
+            wrappers.check_force_cost(bad)
+
+
+def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_path):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    seen = {}
+
+    class Look(BaseCallback):
+        def _on_training_start(self):
+            seen["travel"] = [t.travel for t in self.training_env.get_attr("task")]
+            seen["wrapped"] = self.training_env.env_is_wrapped(__import__("wrappers").ContactForceCost)
+
+        def _on_step(self):
+            return True
+
+    out = tmp_path / "run"
+    final = train_ppo.main(
+        ["--env", "ButtonPress-v0", "--total-timesteps", "1500", "--n-envs", "4", "--out", str(out), "--eval-freq",
+         "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override", json.dumps(
+             {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 1, "noise": 0.0},
+              "rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.01}],
+              "force_cost": {"threshold": 0.5, "scale": 2.0, "weight": 1.0}})], callbacks=[Look()])
+    assert seen["travel"] == [0.005, 0.01, 0.005, 0.01] and seen["wrapped"] == [True] * 4
+    record = json.loads((out / "warm_start.json").read_text())
+    assert record["rounds"][0]["episodes"] == 2  # one demonstration in each travel variant
+    config = json.loads((out / "run_config.json").read_text())
+    assert config["rank_env_kwargs"][1] == {"travel": 0.01} and config["force_cost"]["weight"] == 1.0
+    rows = evaluate_policy.main(["--model", str(final), "--stiffness-values", "200", "--episodes", "1",
+                                 "--policies", ""])
+    assert rows[0]["policy"] == "ppo"
