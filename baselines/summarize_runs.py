@@ -276,7 +276,7 @@ def targets_markdown(rows: list[dict]) -> str:
     df = pd.DataFrame(rows)
     lines = ["Targets at every held-out stiffness, against the scripted moving goal there (success >= 90 % on "
              "the button, 80 % on knob and door; mean peak force <= 2 x, max torque ratio <= 1.2 x the script's). "
-             "Cell: success / mean peak force (N; knob: N m about its axis) / max torque ratio; "
+             "Cell: success / mean peak contact force (N) / max torque ratio; "
              "a failed bound is marked **bold**.", ""]
     for (env_id, mode), g in df.groupby(["env", "action_mode"], sort=False):
         ks = sorted(g["stiffness"].unique())

@@ -1,0 +1,84 @@
+"""The ablations as markdown tables, one per task: each variant's held-out rows (``evaluate_policy.py`` CSVs)
+beside the scripted moving goal's and the final recipe's runs, with issue 9's verdict per seed.
+
+Reads ``results/ablation/<ENV>_goal_delta_<variant>_s<seed>.csv`` (models in ``models/ablation/``) and the
+scripted and final rows of ``results/held_out.csv`` (the same seeds and stiffness values), writes
+``results/ablation/ablation.md``.
+
+    python baselines/ablation_table.py --results baselines/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPress-v0_goal_delta.json)
+    "torque2": "force 1, torque 2, gamma 0.99, travel 5 mm only",
+    "torque10": "force 1, torque 10, gamma 0.99, travel 5 mm only",
+    "gamma995": "force 1, torque 10, gamma 0.995, travel 5 mm only",
+    "force10_gamma995": "force 10, torque 10, gamma 0.995, travel 5 mm only",
+    "gamma995_travel": "force 1, torque 10, gamma 0.995, travels 5/7.5/10 mm",
+    "noforcecost": "no force_cost wrapper (the env's force and torque costs only)",
+}
+FINAL = {"ButtonPress-v0": "the final recipe: force 10, torque 10, gamma 0.995, travels 5/7.5/10 mm",
+         "KnobTurn-v0": "the final recipe: force_cost 0.5 N / 2 N / 10 on top"}
+SUCCESS = {"ButtonPress-v0": 0.9}
+
+
+def main(argv: list[str] | None = None) -> str:
+    import pandas as pd
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--results", default="baselines/results")
+    args = p.parse_args(argv)
+    root = Path(args.results)
+    held = pd.read_csv(root / "held_out.csv")
+    text = ("Cells: success / mean peak contact force (N) / max torque ratio over the held-out episodes (20 for the "
+            "button, 10 for the knob; seeds 1000...); a failed bound in **bold**. Every variant: the warm start, "
+            "then PPO to 0.4 M env steps.\n")
+    for env_id in sorted({re.match(r"(.+?)_goal_delta_", f.name).group(1)
+                          for f in (root / "ablation").glob("*_goal_delta_*_s*.csv")}):
+        text += f"\n**{env_id}**\n\n" + _table(held, root, env_id) + "\n"
+    (root / "ablation" / "ablation.md").write_text(text)
+    print(text)
+    return text
+
+
+def _table(held, root: Path, env_id: str) -> str:
+    import pandas as pd
+
+    script = held[(held["policy"] == "moving-goal") & (held["env"] == env_id)
+                  & (held["action_mode"] == "goal_delta")].set_index("stiffness")
+    rows = []
+    for file in sorted((root / "ablation").glob(f"{env_id}_goal_delta_*_s*.csv")):
+        match = re.fullmatch(rf"{re.escape(env_id)}_goal_delta_(.+)_s(\d+)", file.stem)
+        rows.append((match.group(1), int(match.group(2)), pd.read_csv(file).set_index("stiffness")))
+    final = held[(held["policy"] == "ppo") & (held["env"] == env_id) & (held["action_mode"] == "goal_delta")]
+    for seed, g in final.groupby("seed"):
+        rows.append(("final", int(seed), g.set_index("stiffness")))
+    need = SUCCESS.get(env_id, 0.8)
+    ks = sorted(script.index)
+    lines = ["| variant (what differs) | seed | " + " | ".join(f"k = {k:g}" for k in ks) + " | all targets |",
+             "|---|---|" + "---|" * (len(ks) + 1)]
+    lines.append("| scripted moving goal (bounds: 2x force, 1.2x torque ratio) | - | " + " | ".join(
+        f"{script.loc[k, 'success_rate']:.0%} / {script.loc[k, 'mean_peak_force']:.2f} / "
+        f"{script.loc[k, 'max_torque_ratio']:.3f}" for k in ks) + " | |")
+    order = [*VARIANTS, "final"]
+    for variant, seed, df in sorted(rows, key=lambda r: (order.index(r[0]) if r[0] in order else 99, r[1])):
+        cells, ok_all = [], True
+        for k in ks:
+            r, s = df.loc[k], script.loc[k]
+            ok = (r["success_rate"] >= need, r["mean_peak_force"] <= 2 * s["mean_peak_force"],
+                  r["max_torque_ratio"] <= 1.2 * s["max_torque_ratio"])
+            ok_all &= all(ok)
+            parts = [f"{r['success_rate']:.0%}", f"{r['mean_peak_force']:.2f}", f"{r['max_torque_ratio']:.3f}"]
+            cells.append(" / ".join(x if good else f"**{x}**" for x, good in zip(parts, ok, strict=True)))
+        what = FINAL.get(env_id, "the final recipe") if variant == "final" else VARIANTS.get(variant, variant)
+        lines.append(f"| {variant}: {what} | {seed} | " + " | ".join(cells) + f" | {'yes' if ok_all else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
