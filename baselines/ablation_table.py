@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # summarize_runs sits beside this script
 
 VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPress-v0_goal_delta.json)
     "torque2": "force 1, torque 2, gamma 0.99, travel 5 mm only",
@@ -22,9 +25,10 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "gamma995_travel": "force 1, torque 10, gamma 0.995, travels 5/7.5/10 mm",
     "noforcecost": "no force_cost wrapper (the env's force and torque costs only)",
 }
+from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
+
 FINAL = {"ButtonPress-v0": "the final recipe: force 10, torque 10, gamma 0.995, travels 5/7.5/10 mm",
          "KnobTurn-v0": "the final recipe: force_cost 0.5 N / 2 N / 10 on top"}
-SUCCESS = {"ButtonPress-v0": 0.9}
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -58,7 +62,7 @@ def _table(held, root: Path, env_id: str) -> str:
     final = held[(held["policy"] == "ppo") & (held["env"] == env_id) & (held["action_mode"] == "goal_delta")]
     for seed, g in final.groupby("seed"):
         rows.append(("final", int(seed), g.set_index("stiffness")))
-    need = SUCCESS.get(env_id, 0.8)
+    need = TARGET_SUCCESS.get(env_id, DEFAULT_TARGET_SUCCESS)
     ks = sorted(script.index)
     lines = ["| variant (what differs) | seed | " + " | ".join(f"k = {k:g}" for k in ks) + " | all targets |",
              "|---|---|" + "---|" * (len(ks) + 1)]
@@ -70,8 +74,7 @@ def _table(held, root: Path, env_id: str) -> str:
         cells, ok_all = [], True
         for k in ks:
             r, s = df.loc[k], script.loc[k]
-            ok = (r["success_rate"] >= need, r["mean_peak_force"] <= 2 * s["mean_peak_force"],
-                  r["max_torque_ratio"] <= 1.2 * s["max_torque_ratio"])
+            ok = verdict(r, s, need)
             ok_all &= all(ok)
             parts = [f"{r['success_rate']:.0%}", f"{r['mean_peak_force']:.2f}", f"{r['max_torque_ratio']:.3f}"]
             cells.append(" / ".join(x if good else f"**{x}**" for x, good in zip(parts, ok, strict=True)))

@@ -226,6 +226,14 @@ PEAK_FORCE_FACTOR = 2.0  # mean peak force <= 2 x the script's
 TORQUE_RATIO_FACTOR = 1.2  # max torque ratio <= 1.2 x the script's
 
 
+def verdict(row, script, need: float) -> tuple[bool, bool, bool]:
+    """Issue 9's three bounds for one policy row against the scripted moving goal's row at the same stiffness:
+    (success >= need, mean peak force <= 2x, max torque ratio <= 1.2x)."""
+    return (float(row["success_rate"]) >= need,
+            float(row["mean_peak_force"]) <= PEAK_FORCE_FACTOR * float(script["mean_peak_force"]),
+            float(row["max_torque_ratio"]) <= TORQUE_RATIO_FACTOR * float(script["max_torque_ratio"]))
+
+
 def scripted_reference(held: list[dict]) -> dict[tuple[str, float], dict]:
     """The scripted moving goal's row per (env, stiffness), from its goal_delta block (the reference mode)."""
     ref = {}
@@ -250,9 +258,7 @@ def target_rows(held: list[dict]) -> list[dict]:
         need = TARGET_SUCCESS.get(h["env"], DEFAULT_TARGET_SUCCESS)
         force_bound = PEAK_FORCE_FACTOR * float(s["mean_peak_force"])
         torque_bound = TORQUE_RATIO_FACTOR * float(s["max_torque_ratio"])
-        ok_success = float(h["success_rate"]) >= need
-        ok_force = float(h["mean_peak_force"]) <= force_bound
-        ok_torque = float(h["max_torque_ratio"]) <= torque_bound
+        ok_success, ok_force, ok_torque = verdict(h, s, need)
         rows.append({"env": h["env"], "action_mode": h["action_mode"], "seed": h["seed"],
                      "stiffness": float(h["stiffness"]), "success_rate": float(h["success_rate"]),
                      "success_needed": need, "mean_peak_force": float(h["mean_peak_force"]),

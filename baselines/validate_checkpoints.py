@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import evaluate_policy
+    import summarize_runs
 
     runs = sorted(d for d in Path(args.runs).glob(args.glob) if (d / "checkpoints").is_dir())
     if not runs:
@@ -48,8 +49,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             step = int(re.findall(r"\d+", ckpt.stem)[-1])
             for r in evaluate_policy.main(["--model", str(ckpt), *common, "--policies", ""]):
                 s = scripted[r["stiffness"]]
-                ok = (r["success_rate"] >= args.success and r["mean_peak_force"] <= 2.0 * s["mean_peak_force"]
-                      and r["max_torque_ratio"] <= 1.2 * s["max_torque_ratio"])
+                ok = all(summarize_runs.verdict(r, s, args.success))
                 rows.append({"run": run.name, "step": step, "stiffness": r["stiffness"],
                              "success_rate": r["success_rate"], "mean_peak_force": r["mean_peak_force"],
                              "max_torque_ratio": r["max_torque_ratio"],
