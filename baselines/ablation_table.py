@@ -24,11 +24,17 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "force10_gamma995": "force 10, torque 10, gamma 0.995, travel 5 mm only",
     "gamma995_travel": "force 1, torque 10, gamma 0.995, travels 5/7.5/10 mm",
     "noforcecost": "no force_cost wrapper (the env's force and torque costs only)",
+    "forcecost10": "force_cost weight 10 above 0.5 N, scale 2 N (the previous recipe), last model",
+    "torquepenalty10": "torque_penalty 10 (the button's weight; the previous recipe), last model",
+    "laststep": "the final recipe's last model (0.4 M steps) instead of the checkpoint the stopping rule chose",
+    "torquecost": "torque_cost wrapper on top (ratio above 0.97, scale 0.05, weight 0.2), stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
-FINAL = {"ButtonPress-v0": "the final recipe: force 10, torque 10, gamma 0.995, travels 5/7.5/10 mm",
-         "KnobTurn-v0": "the final recipe: force_cost 0.5 N / 2 N / 10 on top"}
+FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
+    "ButtonPress-v0": "the final recipe (force 10, torque 10, gamma 0.995, travels 5/7.5/10 mm), stopping rule",
+    "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
+    "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -40,8 +46,8 @@ def main(argv: list[str] | None = None) -> str:
     root = Path(args.results)
     held = pd.read_csv(root / "held_out.csv")
     text = ("Cells: success / mean peak contact force (N) / max torque ratio over the held-out episodes (20 for the "
-            "button, 10 for the knob; seeds 1000...); a failed bound in **bold**. Every variant: the warm start, "
-            "then PPO to 0.4 M env steps.\n")
+            "button, 10 for knob and door; seeds 1000...); a failed bound in **bold**. Every variant: the warm "
+            "start, then PPO to 0.4 M env steps.\n")
     for env_id in sorted({re.match(r"(.+?)_goal_delta_", f.name).group(1)
                           for f in (root / "ablation").glob("*_goal_delta_*_s*.csv")}):
         text += f"\n**{env_id}**\n\n" + _table(held, root, env_id) + "\n"

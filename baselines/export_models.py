@@ -1,11 +1,14 @@
-"""Copy finished training runs' final models into ``baselines/models/<ENV>_<MODE>_s<SEED>/`` for committing.
+"""Copy finished training runs' reported models into ``baselines/models/<ENV>_<MODE>_s<SEED>/`` for committing.
 
-Each folder gets ``final_model.zip`` (the policy's parameters; the Adam optimiser's moment estimates are reset
-to a fresh optimiser's, which halves the file and changes no action: ``predict`` never reads them),
-``vecnormalize.pkl`` (the observation statistics the policy was trained with), and the run's
-``run_config.json``, ``timing.json``, ``run.json`` and ``warm_start.json`` (what it was trained with, how long
-it took). ``evaluate_policy.py --model baselines/models/<run>/final_model.zip`` then checks a claim in a
-minute without retraining. To continue training, use the run's own checkpoints (they keep the optimiser).
+Each folder gets ``final_model.zip``: the run's reported model (``summarize_runs.reported_model``: the checkpoint
+the validation stopping rule chose, recorded in the copied ``selected.json``, else the run's last model), with
+the Adam optimiser's moment estimates reset to a fresh optimiser's, which halves the file and changes no action
+(``predict`` never reads them); ``vecnormalize.pkl``, the observation statistics saved with that model; and the
+run's ``run_config.json``, ``timing.json``, ``run.json``, ``warm_start.json``, ``progress.csv`` and
+``eval/evaluations.npz`` (what it was trained with, how long it took, its learning curve: ``summarize_runs.py
+--runs baselines/models`` rebuilds the tables without the run folders). ``evaluate_policy.py --model
+baselines/models/<run>/final_model.zip`` then checks a claim in a minute without retraining. To continue
+training, use the run's own checkpoints (they keep the optimiser).
 
 Security: a model ``.zip`` and a ``.pkl`` are Python pickles; loading one runs code chosen by whoever wrote it.
 Load only files from a trusted source (these are written by this script from your own runs).
@@ -17,24 +20,36 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 from pathlib import Path
 
-SIDE_FILES = ("run_config.json", "timing.json", "run.json", "warm_start.json", "vecnormalize.pkl")
+SIDE_FILES = ("run_config.json", "timing.json", "run.json", "warm_start.json", "selected.json", "progress.csv",
+              "eval/evaluations.npz")
 
 
-def export_run(run: Path, dest: Path) -> Path:
-    """Write ``dest/final_model.zip`` (fresh optimiser state) and the side files of ``run``; returns the model."""
+def export_run(run: Path, dest: Path, last: bool = False) -> Path:
+    """Write ``dest/final_model.zip`` (the reported model, or with ``last`` the run's last model; fresh optimiser
+    state), its ``vecnormalize.pkl`` and the side files of ``run``; returns the model."""
+    from evaluate_policy import VECNORMALIZE_FILE, vecnormalize_file
     from stable_baselines3 import PPO
+    from summarize_runs import reported_model
 
-    model = PPO.load(run / "final_model.zip", device="cpu")
+    source = run / "final_model.zip" if last else reported_model(run)
+    model = PPO.load(source, device="cpu")
     policy = model.policy
     policy.optimizer = policy.optimizer_class(policy.parameters(), lr=model.lr_schedule(1.0),
                                               **policy.optimizer_kwargs)  # fmt: skip
     dest.mkdir(parents=True, exist_ok=True)
     model.save(dest / "final_model.zip")
+    stats = vecnormalize_file(str(source))
+    if stats is not None:
+        shutil.copyfile(stats, dest / VECNORMALIZE_FILE)
     for name in SIDE_FILES:
+        if last and name == "selected.json":
+            continue
         if (run / name).is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(run / name, dest / name)
     return dest / "final_model.zip"
 
@@ -51,15 +66,24 @@ def main(argv: list[str] | None = None) -> list[Path]:
     p.add_argument("--runs", default="baselines/runs", help="folder of train_ppo.py --out directories")
     p.add_argument("--glob", default="*", help="which run directories (glob under --runs)")
     p.add_argument("--out", default="baselines/models", help="destination folder")
+    p.add_argument("--last", action="store_true",
+                   help="export each run's last model, not the one its stopping rule chose (for an ablation)")
+    p.add_argument("--suffix", default="", help="append to each exported folder's name (e.g. _laststep)")
     args = p.parse_args(argv)
     runs = sorted(d for d in Path(args.runs).glob(args.glob) if (d / "final_model.zip").is_file() and finished(d))
     if not runs:
         raise SystemExit(f"no finished runs under {args.runs}/{args.glob}")
-    written = [export_run(run, Path(args.out) / run.name) for run in runs]
+    written = []
+    for run in runs:
+        name = re.sub(r"(_s\d+)$", rf"{args.suffix}\1", run.name) if args.suffix else run.name
+        written.append(export_run(run, Path(args.out) / name, last=args.last))
     for path in written:
         print(f"{path} ({path.stat().st_size / 1024:.0f} KiB)")
     return written
 
 
 if __name__ == "__main__":
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # evaluate_policy, summarize_runs sit beside this
     main()

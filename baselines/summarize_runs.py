@@ -5,8 +5,9 @@ For every run directory under ``--runs`` (one with ``run_config.json``; grouped 
 * success at the end: the last EvalCallback evaluation (deterministic, training stiffness range);
 * env steps and wall-clock seconds to the first evaluation with success >= ``--threshold`` (wall-clock read
   from the run's ``progress.csv``, which logs ``time/time_elapsed`` against ``time/total_timesteps``);
-* with ``--held-out VALUES`` (per env id, ``ENV=v1,v2,...``): ``evaluate_policy.py`` on the final model at each
-  fixed stiffness, plus the scripted moving-goal policy on the same episode seeds.
+* with ``--held-out VALUES`` (per env id, ``ENV=v1,v2,...``): ``evaluate_policy.py`` on the run's reported model
+  (the checkpoint ``validate_checkpoints.py --select`` chose, else the final model) at each fixed stiffness, plus
+  the scripted moving-goal policy on the same episode seeds.
 
 Writes ``runs.csv`` (one row per run), ``summary.csv`` (mean +- std over seeds), ``held_out.csv``,
 ``targets.csv`` (issue 9's targets per run and held-out stiffness against the scripted moving goal),
@@ -39,10 +40,14 @@ def load_run(run: Path, threshold: float) -> dict[str, Any]:
     import pandas as pd
 
     cfg = json.loads((run / "run_config.json").read_text())
-    evals = np.load(run / "eval" / "evaluations.npz")
-    steps = evals["timesteps"].astype(float)
-    success = evals["successes"].mean(1) if "successes" in evals.files else np.full(len(steps), np.nan)
-    progress = pd.read_csv(run / "progress.csv")
+    if (run / "eval" / "evaluations.npz").is_file():
+        evals = np.load(run / "eval" / "evaluations.npz")
+        steps = evals["timesteps"].astype(float)
+        success = evals["successes"].mean(1) if "successes" in evals.files else np.full(len(steps), np.nan)
+    else:  # an exported folder of an older run, saved without its learning curve: no curve, no times to threshold
+        steps, success = np.zeros(0), np.zeros(0)
+    progress = pd.read_csv(run / "progress.csv") if (run / "progress.csv").is_file() else pd.DataFrame(
+        columns=["time/total_timesteps", "time/time_elapsed"])
     progress = progress.dropna(subset=["time/total_timesteps", "time/time_elapsed"])
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
     hit = np.flatnonzero(success >= threshold)
@@ -76,7 +81,7 @@ def plot_curves(runs: list[dict[str, Any]], env_id: str, threshold: float, out: 
 
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for i, mode in enumerate(MODES):
-        group = [r for r in runs if r["action_mode"] == mode]
+        group = [r for r in runs if r["action_mode"] == mode and len(r["curve_steps"])]
         if not group:
             continue
         grid = np.unique(np.concatenate([r["curve_steps"] for r in group]))
@@ -199,8 +204,21 @@ def read_cached(csv_file: Path, model: Path, values: str, episodes: int) -> list
     return df.replace({np.nan: None}).to_dict("records")
 
 
+def reported_model(run: Path) -> Path:
+    """The model a run reports: the checkpoint the validation stopping rule chose (``selected.json``, written by
+    ``validate_checkpoints.py --select``) where that file and the checkpoint exist, else ``final_model.zip``
+    (also in an exported ``baselines/models/<run>/``, whose ``final_model.zip`` is the chosen one)."""
+    selected = run / "selected.json"
+    if selected.is_file():
+        model = run / json.loads(selected.read_text())["model"]
+        if model.is_file():
+            return model
+    return run / "final_model.zip"
+
+
 def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int, seed: int, out: Path) -> list[dict]:
-    """evaluate_policy.py on each run's final model, and the scripted moving goal once per env and mode."""
+    """evaluate_policy.py on each run's reported model (:func:`reported_model`), and the scripted moving goal once
+    per env and mode."""
     import evaluate_policy
 
     rows: list[dict] = []
@@ -209,13 +227,15 @@ def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int,
         key = (r["env"], r["action_mode"])
         policies = "moving-goal" if key not in done_scripted else ""
         done_scripted.add(key)
-        model, csv_file = root / r["run"] / "final_model.zip", out / "held_out" / f"{r['run']}.csv"
+        run_dir = r.get("dir", root / r["run"])
+        model, csv_file = reported_model(run_dir), out / "held_out" / f"{r['run']}.csv"
         args = ["--model", str(model), "--stiffness-values", values,
                 "--episodes", str(episodes), "--seed", str(seed), "--policies", policies, "--out", str(csv_file)]
         cached = read_cached(csv_file, model, values, episodes)
         for row in cached if cached is not None else evaluate_policy.main(args):
-            rows.append({"env": r["env"], "action_mode": r["action_mode"],
-                         "seed": r["seed"] if row["policy"] == "ppo" else None, **row})
+            ppo = row["policy"] == "ppo"
+            rows.append({"env": r["env"], "action_mode": r["action_mode"], "seed": r["seed"] if ppo else None,
+                         "model": model.relative_to(run_dir).as_posix() if ppo else None, **row})
     return rows
 
 
@@ -419,6 +439,9 @@ def main(argv: list[str] | None = None) -> str:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs", default="baselines/runs", help="folder holding train_ppo.py --out directories")
     p.add_argument("--glob", default="*", help="which run directories (glob under --runs)")
+    p.add_argument("--also-runs", action="append", default=[], metavar="DIR",
+                   help="another folder of runs (e.g. baselines/models: exported runs, whose final_model.zip is the "
+                        "reported model) for the runs --runs lacks (repeatable; a run under --runs wins)")
     p.add_argument("--out", default="baselines/results", help="output folder")
     p.add_argument("--threshold", type=float, default=0.8, help="success rate for 'steps to threshold'")
     p.add_argument("--held-out", action="append", default=[], metavar="ENV=V1,V2,...[@EPISODES]",
@@ -442,15 +465,19 @@ def main(argv: list[str] | None = None) -> str:
 
     root, out = Path(args.runs), Path(args.out)
     # finished runs only: run.json says so (older runs without one: train_ppo.py wrote timing.json last)
-    dirs = sorted(d for d in root.glob(args.glob) if (d / "run_config.json").is_file()
-                  and (d / "eval" / "evaluations.npz").is_file() and (d / "timing.json").is_file()
-                  and (not (d / "run.json").is_file() or json.loads((d / "run.json").read_text()).get("status")
-                       == "finished"))
+    dirs: dict[str, Path] = {}
+    for folder in [root, *map(Path, args.also_runs)]:
+        for d in sorted(folder.glob(args.glob)):
+            if (d.name not in dirs and (d / "run_config.json").is_file() and (d / "timing.json").is_file()
+                    and ((d / "eval" / "evaluations.npz").is_file() or folder != root)
+                    and (not (d / "run.json").is_file()
+                         or json.loads((d / "run.json").read_text()).get("status") == "finished")):
+                dirs[d.name] = d
     if not dirs:
         raise SystemExit(f"no finished runs under {root}/{args.glob}")
-    runs = [load_run(d, args.threshold) for d in dirs]
+    runs = [{**load_run(d, args.threshold), "dir": d} for _, d in sorted(dirs.items())]
     out.mkdir(parents=True, exist_ok=True)
-    table = pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("curve_")} for r in runs])
+    table = pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("curve_") and k != "dir"} for r in runs])
     table.to_csv(out / "runs.csv", index=False)
     summary = table.groupby(["env", "action_mode"]).agg(
         seeds=("seed", "count"), timesteps=("timesteps", "mean"), final_success_mean=("final_success", "mean"),

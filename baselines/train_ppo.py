@@ -34,7 +34,8 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
-            "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost")
+            "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
+            "torque_cost")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -378,7 +379,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 "n_envs": n_envs, "total_timesteps": total, "eval_freq": eval_freq, "n_eval_episodes": n_eval,
                 "checkpoint_freq": ckpt_freq, "normalize": run.get("normalize"), "vec_env": vec_kind,
                 "warm_start": run.get("warm_start"), "rank_env_kwargs": run.get("rank_env_kwargs"),
-                "force_cost": run.get("force_cost"),
+                "force_cost": run.get("force_cost"), **({"torque_cost": run["torque_cost"]}
+                                                         if run.get("torque_cost") else {}),
                 "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
@@ -419,12 +421,12 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
         monitor_kwargs = {"info_keywords": ("is_success",), "override_existing": state is None}
         rank_kwargs = run.get("rank_env_kwargs") or []
-        from wrappers import ContactForceCost, check_force_cost
+        from wrappers import check_force_cost, training_wrapper
 
         force_cost = check_force_cost(run["force_cost"]) if run.get("force_cost") else None
-
-        def wrap(e):  # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
-            return ContactForceCost(e, **force_cost) if force_cost else e
+        torque_cost = check_force_cost(run["torque_cost"], "torque_cost") if run.get("torque_cost") else None
+        # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
+        wrap = training_wrapper(force_cost, torque_cost)
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -433,7 +435,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         else:
             env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
                                monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
-                               wrapper_class=ContactForceCost if force_cost else None, wrapper_kwargs=force_cost)
+                               wrapper_class=wrap if force_cost or torque_cost else None)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])

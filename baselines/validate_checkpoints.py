@@ -1,23 +1,71 @@
-"""Choose a training budget on validation episodes: every checkpoint of every run, beside the scripted moving goal.
+"""Validate every checkpoint of every run beside the scripted moving goal, and choose each run's reported model.
 
 Validation uses its own episode seeds (``--seed``, default 2000: apart from the training seeds, the warm start's
 demonstrations and the held-out test seeds 1000... of ``summarize_runs.py``) and stiffness values *inside* the
-training range only (``--values``), so choosing the budget here never looks at the held-out test. A checkpoint
-passes when, at every validation value, its success is at least ``--success`` and its mean peak force and max
-torque ratio are within 2x and 1.2x the script's (issue 9's bounds). Prints, per checkpoint step, how many runs
-pass, and writes every row to ``--out`` (CSV).
+training range only (``--values``), so choosing here never looks at the held-out test. A checkpoint passes when,
+at every validation value, its success is at least ``--success`` (default: the task's target, 90 % for the button,
+80 % otherwise) and its mean peak force and max torque ratio are within 2x and 1.2x the script's (issue 9's
+bounds, :func:`summarize_runs.verdict`). Prints, per checkpoint step, how many runs pass, and writes every row to
+``--out`` (CSV).
+
+``--select`` applies the stopping rule and writes ``<run>/selected.json``, which ``summarize_runs.py`` and
+``export_models.py`` then use as the run's reported model (:func:`summarize_runs.reported_model`). The rule
+(:func:`select`): among the checkpoints (and the final model) that pass at every validation value, the one with
+the largest safety margin, the smallest over values of ``min(force bound / force, torque bound / torque)``; if
+none passes, the one passing at the most values, then by margin. Later PPO updates can trade safety for speed
+(baselines/README.md), so the last model is not always the best one; the rule is fixed before the test.
 
     python baselines/validate_checkpoints.py --runs baselines/runs --glob 'ButtonPress-v0_goal_delta_s*' \\
-        --values 100,400,800 --episodes 10 --out baselines/results/validation/ButtonPress-v0_goal_delta.csv
+        --values 100,400,800 --episodes 20 --select \\
+        --out baselines/results/validation/ButtonPress-v0_goal_delta.csv
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import re
 import sys
 from pathlib import Path
+
+SELECTED_FILE = "selected.json"
+
+
+def candidates(run: Path) -> list[tuple[int, Path]]:
+    """(env step, model file) of every checkpoint of ``run`` and of its final model (by its timing.json)."""
+    out = [(int(re.findall(r"\d+", f.stem)[-1]), f) for f in run.glob("checkpoints/ppo_*_steps.zip")
+           if re.fullmatch(r"ppo_\d+_steps", f.stem)]
+    final = run / "final_model.zip"
+    if final.is_file():
+        timing = run / "timing.json"
+        step = int(json.loads(timing.read_text()).get("timesteps", 0)) if timing.is_file() else 0
+        if step not in {s for s, _ in out}:
+            out.append((step, final))
+    return sorted(out, key=lambda item: item[0])
+
+
+def margin(row: dict) -> float:
+    """The smallest ratio bound / measured of the force and torque bounds in one validation row (> 1: inside)."""
+    force = float(row["mean_peak_force"])
+    torque = float(row["max_torque_ratio"])
+    bound_f = 2.0 * float(row["scripted_mean_peak_force"])
+    bound_t = 1.2 * float(row["scripted_max_torque_ratio"])
+    return min(bound_f / force if force > 0 else float("inf"), bound_t / torque if torque > 0 else float("inf"))
+
+
+def select(rows: list[dict]) -> dict:
+    """The stopping rule (module docstring) over one run's validation rows; returns the chosen step's summary."""
+    by_step: dict[int, list[dict]] = {}
+    for r in rows:
+        by_step.setdefault(int(r["step"]), []).append(r)
+    scored = []
+    for step, group in by_step.items():
+        passed = sum(bool(r["passes"]) for r in group)
+        scored.append((passed == len(group), passed, min(margin(r) for r in group), step, group[0]["model"]))
+    ok, passed, best_margin, step, model = max(scored)
+    return {"step": step, "model": model, "passes_every_value": ok, "values_passed": passed,
+            "values": len(by_step[step]), "margin": best_margin}
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -25,9 +73,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--runs", default="baselines/runs")
     p.add_argument("--glob", required=True, help="run directories (glob under --runs), one task and action mode")
     p.add_argument("--values", required=True, help="comma-separated stiffness values inside the training range")
-    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=2000, help="first validation episode seed")
-    p.add_argument("--success", type=float, default=0.9)
+    p.add_argument("--success", type=float, default=None,
+                   help="success rate a checkpoint needs at every value (default: the task's target)")
+    p.add_argument("--select", action="store_true", help="write each run's selected.json (the stopping rule)")
     p.add_argument("--out", required=True, help="CSV file to write")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -37,38 +87,58 @@ def main(argv: list[str] | None = None) -> list[dict]:
     runs = sorted(d for d in Path(args.runs).glob(args.glob) if (d / "checkpoints").is_dir())
     if not runs:
         raise SystemExit(f"no runs with checkpoints under {args.runs}/{args.glob}")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_dir():
+        raise SystemExit(f"--out {out} is a directory")
     common = ["--stiffness-values", args.values, "--episodes", str(args.episodes), "--seed", str(args.seed)]
-    first = next(runs[0].glob("checkpoints/ppo_*_steps.zip"))
+    first = candidates(runs[0])[0][1]
+    env_id = evaluate_policy.model_run_config(str(first)).get("env", "ButtonPress-v0")
+    need = args.success if args.success is not None else summarize_runs.TARGET_SUCCESS.get(
+        env_id, summarize_runs.DEFAULT_TARGET_SUCCESS)
     scripted = {r["stiffness"]: r for r in evaluate_policy.main(["--model", str(first), *common,
                                                                  "--policies", "moving-goal"])
                 if r["policy"] == "moving-goal"}
     rows = []
     for run in runs:
-        for ckpt in sorted(run.glob("checkpoints/ppo_*_steps.zip"), key=lambda f: int(re.findall(r"\d+", f.stem)[-1])):
-            step = int(re.findall(r"\d+", ckpt.stem)[-1])
-            for r in evaluate_policy.main(["--model", str(ckpt), *common, "--policies", ""]):
+        for step, model in candidates(run):
+            for r in evaluate_policy.main(["--model", str(model), *common, "--policies", ""]):
                 s = scripted[r["stiffness"]]
-                ok = all(summarize_runs.verdict(r, s, args.success))
-                rows.append({"run": run.name, "step": step, "stiffness": r["stiffness"],
-                             "success_rate": r["success_rate"], "mean_peak_force": r["mean_peak_force"],
-                             "max_torque_ratio": r["max_torque_ratio"],
+                ok = all(summarize_runs.verdict(r, s, need))
+                rows.append({"run": run.name, "step": step, "model": str(model.relative_to(run)),
+                             "stiffness": r["stiffness"], "success_rate": r["success_rate"],
+                             "mean_peak_force": r["mean_peak_force"], "max_torque_ratio": r["max_torque_ratio"],
                              "scripted_mean_peak_force": s["mean_peak_force"],
                              "scripted_max_torque_ratio": s["max_torque_ratio"],
                              "mean_time_to_success": r["mean_time_to_success"], "passes": ok})
-    with open(args.out, "w", newline="") as fh:
+    chosen = {}
+    for run in runs:
+        choice = select([r for r in rows if r["run"] == run.name])
+        chosen[run.name] = choice
+        if args.select:
+            record = {**choice, "rule": "largest safety margin among checkpoints passing every validation value",
+                      "validation": {"seed": args.seed, "episodes": args.episodes, "values": args.values,
+                                     "success_needed": need}}
+            (run / SELECTED_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    for r in rows:
+        r["selected"] = chosen[r["run"]]["step"] == r["step"]
+    with open(out, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     by_step: dict[int, dict[str, bool]] = {}
-    for r in rows:  # a checkpoint passes if every validation value passes; steps grouped to the 100 k
-        key = round(r["step"], -5)
+    for r in rows:  # a checkpoint passes if every validation value passes; steps grouped to the 50 k
+        key = int(round(r["step"] / 50_000) * 50_000)
         by_step.setdefault(key, {}).setdefault(r["run"], True)
         by_step[key][r["run"]] &= bool(r["passes"])
-    print(f"validation: seeds {args.seed}..{args.seed + args.episodes - 1}, stiffness {args.values}")
+    print(f"validation: seeds {args.seed}..{args.seed + args.episodes - 1}, stiffness {args.values}, "
+          f"success >= {need:g}")
     for step in sorted(by_step):
         passed = sorted(run for run, ok in by_step[step].items() if ok)
-        print(f"~{step / 1e6:.1f} M env steps: {len(passed)}/{len(by_step[step])} runs pass ({', '.join(passed)})")
+        print(f"~{step / 1e6:.2f} M env steps: {len(passed)}/{len(by_step[step])} runs pass ({', '.join(passed)})")
+    for name, choice in chosen.items():
+        print(f"{name}: {'selected' if args.select else 'would select'} step {choice['step']} ({choice['model']}), "
+              f"passes {choice['values_passed']}/{choice['values']} values, margin {choice['margin']:.3f}")
     return rows
 
 

@@ -7,6 +7,12 @@ above the need) is coarser than the scripted policy's forces (the knob's script 
 physics step, the env's ``sim.step_peak_force``), in ``info["reward_contact_force"]``. A config enables it with
 ``"force_cost": {"threshold": N, "scale": N, "weight": w}``; ``train_ppo.py`` wraps the training envs and the
 warm start's demonstration envs, and ``evaluate_policy.py`` never does.
+
+``TorqueRatioCost``: the same bounded form on the step's max joint torque ratio (|tau| / peak torque, every physics
+step, ``sim.step_torque_ratio``), ``reward -= weight * min(1, max(0, ratio - threshold) / scale)``, in
+``info["reward_torque_ratio"]``; config key ``"torque_cost"``. The env's own ``torque_penalty`` starts charging at
+ratio 1; this one can start below it, for tasks whose scripted policy runs well below the peaks (the door's turns
+at 0.85, so issue 9's bound of 1.2x the script's is 1.02).
 """
 
 from __future__ import annotations
@@ -18,21 +24,26 @@ import gymnasium
 KEYS = ("threshold", "scale", "weight")
 
 
-def check_force_cost(config: dict[str, Any]) -> dict[str, float]:
+def check_force_cost(config: dict[str, Any], name: str = "force_cost") -> dict[str, float]:
+    """The wrapper's settings from a config's ``force_cost`` (or ``torque_cost``) object, checked."""
     if not isinstance(config, dict) or set(config) != set(KEYS):
-        raise SystemExit(f"force_cost must be an object with the keys {KEYS}, got {config!r}")
+        raise SystemExit(f"{name} must be an object with the keys {KEYS}, got {config!r}")
     out = {}
     for key in KEYS:
         value = config[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0 or (key == "scale" and
                                                                                             value <= 0):
-            raise SystemExit(f"force_cost.{key} must be a number >= 0 (scale > 0), got {value!r}")
+            raise SystemExit(f"{name}.{key} must be a number >= 0 (scale > 0), got {value!r}")
         out[key] = float(value)
     return out
 
 
-class ContactForceCost(gymnasium.Wrapper):
-    """Subtract a bounded cost on the step's peak contact force from the reward (see the module docstring)."""
+class _BoundedCost(gymnasium.Wrapper):
+    """Subtract ``weight * min(1, max(0, x - threshold) / scale)`` from the reward, x the step's ``QUANTITY`` of the
+    env's simulation, and report the cost in ``info[INFO_KEY]``."""
+
+    QUANTITY = ""
+    INFO_KEY = ""
 
     def __init__(self, env: gymnasium.Env, threshold: float, scale: float, weight: float) -> None:
         super().__init__(env)
@@ -40,7 +51,34 @@ class ContactForceCost(gymnasium.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        force = float(self.env.unwrapped.sim.step_peak_force)
-        cost = self.weight * min(1.0, max(0.0, force - self.threshold) / self.scale)
-        info["reward_contact_force"] = cost
+        value = float(getattr(self.env.unwrapped.sim, self.QUANTITY))
+        cost = self.weight * min(1.0, max(0.0, value - self.threshold) / self.scale)
+        info[self.INFO_KEY] = cost
         return obs, float(reward) - cost, terminated, truncated, info
+
+
+class ContactForceCost(_BoundedCost):
+    """A bounded cost on the step's peak contact force (see the module docstring)."""
+
+    QUANTITY = "step_peak_force"
+    INFO_KEY = "reward_contact_force"
+
+
+class TorqueRatioCost(_BoundedCost):
+    """A bounded cost on the step's max joint torque ratio (see the module docstring)."""
+
+    QUANTITY = "step_torque_ratio"
+    INFO_KEY = "reward_torque_ratio"
+
+
+def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None):
+    """One function that wraps a training env in the configured cost wrappers (identity when none is set)."""
+
+    def wrap(env: gymnasium.Env) -> gymnasium.Env:
+        if force_cost:
+            env = ContactForceCost(env, **force_cost)
+        if torque_cost:
+            env = TorqueRatioCost(env, **torque_cost)
+        return env
+
+    return wrap

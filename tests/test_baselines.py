@@ -253,6 +253,25 @@ def test_summary_steps_and_wall_clock_to_threshold(tmp_path):
     assert (tmp_path / "out" / "runs.csv").is_file() and (tmp_path / "out" / "summary.csv").is_file()
 
 
+def test_summary_takes_runs_it_lacks_from_another_folder(tmp_path):
+    """--also-runs: a run missing under --runs comes from an exported folder, even one saved without its learning
+    curve (no curve: NaN success and times); a run under --runs wins over its exported copy."""
+    _fake_run(tmp_path / "runs" / "a", "goal_delta", 0, [0.0, 1.0])
+    _fake_run(tmp_path / "models" / "a", "goal_delta", 0, [0.0, 0.0])  # the exported copy of run a: ignored
+    _fake_run(tmp_path / "models" / "c", "goal_absolute", 0, [1.0])
+    (tmp_path / "models" / "c" / "eval" / "evaluations.npz").unlink()
+    (tmp_path / "models" / "c" / "progress.csv").unlink()
+    summarize_runs.main(["--runs", str(tmp_path / "runs"), "--also-runs", str(tmp_path / "models"),
+                         "--out", str(tmp_path / "out")])
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("run")
+    assert sorted(table.index) == ["a", "c"]
+    assert table.loc["a", "final_success"] == 1.0  # from runs/, not models/
+    assert np.isnan(table.loc["c", "final_success"]) and np.isnan(table.loc["c", "steps_to_threshold"])
+    assert table.loc["c", "timesteps"] == 10_000
+
+
 def test_held_out_figure_is_redrawn_from_the_results_tables_alone(tmp_path):
     """--replot-held-out needs only held_out.csv and runs.csv (no model, no episode); the PPO modes are drawn
     side by side as mean and min..max bars, without translucent bands."""

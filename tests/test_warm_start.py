@@ -180,6 +180,39 @@ def test_contact_force_cost_wrapper_charges_the_steps_peak_force():
             wrappers.check_force_cost(bad)
 
 
+def test_torque_ratio_cost_charges_the_steps_torque_ratio_on_top_of_the_force_cost():
+    import wrappers
+
+    force, torque = {"threshold": 0.5, "scale": 2.0, "weight": 1.0}, {"threshold": 0.8, "scale": 0.1, "weight": 3.0}
+    env = wrappers.training_wrapper(force, torque)(gymnasium.make("ButtonPress-v0", stiffness=400.0))
+    assert isinstance(env, wrappers.TorqueRatioCost) and isinstance(env.env, wrappers.ContactForceCost)
+    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+    try:
+        policy = make_policy("moving-goal", plain)
+        (obs, info), _ = env.reset(seed=4), plain.reset(seed=4)
+        charged = 0
+        for _ in range(300):
+            action = policy(obs, info)
+            obs, reward, term, trunc, info = env.step(action)
+            _, plain_reward, *_ = plain.step(action)
+            sim = env.unwrapped.sim
+            f_cost = 1.0 * min(1.0, max(0.0, sim.step_peak_force - 0.5) / 2.0)
+            t_cost = 3.0 * min(1.0, max(0.0, sim.step_torque_ratio - 0.8) / 0.1)
+            assert info["reward_contact_force"] == pytest.approx(f_cost, abs=1e-12)
+            assert info["reward_torque_ratio"] == pytest.approx(t_cost, abs=1e-12)
+            assert reward == pytest.approx(plain_reward - f_cost - t_cost, abs=1e-12)
+            charged += t_cost > 0
+            if term or trunc:
+                break
+        assert charged > 0  # the script's press passes 0.8 of the peak torques
+    finally:
+        env.close()
+        plain.close()
+    assert wrappers.training_wrapper(None, None)(plain) is plain
+    with pytest.raises(SystemExit, match="torque_cost"):
+        wrappers.check_force_cost({"threshold": 1.0}, "torque_cost")
+
+
 def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_path):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -189,6 +222,7 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
         def _on_training_start(self):
             seen["travel"] = [t.travel for t in self.training_env.get_attr("task")]
             seen["wrapped"] = self.training_env.env_is_wrapped(__import__("wrappers").ContactForceCost)
+            seen["torque"] = self.training_env.env_is_wrapped(__import__("wrappers").TorqueRatioCost)
 
         def _on_step(self):
             return True
@@ -199,12 +233,15 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
          "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override", json.dumps(
              {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 1, "noise": 0.0},
               "rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.01}],
-              "force_cost": {"threshold": 0.5, "scale": 2.0, "weight": 1.0}})], callbacks=[Look()])
+              "force_cost": {"threshold": 0.5, "scale": 2.0, "weight": 1.0},
+              "torque_cost": {"threshold": 0.9, "scale": 0.1, "weight": 1.0}})], callbacks=[Look()])
     assert seen["travel"] == [0.005, 0.01, 0.005, 0.01] and seen["wrapped"] == [True] * 4
+    assert seen["torque"] == [True] * 4
     record = json.loads((out / "warm_start.json").read_text())
     assert record["rounds"][0]["episodes"] == 2  # one demonstration in each travel variant
     config = json.loads((out / "run_config.json").read_text())
     assert config["rank_env_kwargs"][1] == {"travel": 0.01} and config["force_cost"]["weight"] == 1.0
+    assert config["torque_cost"]["threshold"] == 0.9
     rows = evaluate_policy.main(["--model", str(final), "--stiffness-values", "200", "--episodes", "1",
                                  "--policies", ""])
     assert rows[0]["policy"] == "ppo"

@@ -1,0 +1,98 @@
+"""The validation stopping rule (baselines/validate_checkpoints.py --select) and how the chosen checkpoint becomes
+the run's reported model (summarize_runs.reported_model, export_models.py). Needs the ``[rl]`` extra."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_NEEDS = "the PPO baselines need the [rl] extra (torch, stable-baselines3): pip install '.[rl]'"
+pytest.importorskip("torch", reason=_NEEDS)
+pytest.importorskip("stable_baselines3", reason=_NEEDS)
+
+BASELINES = Path(__file__).resolve().parents[1] / "baselines"
+sys.path.insert(0, str(BASELINES))
+
+import export_models  # noqa: E402
+import summarize_runs  # noqa: E402
+import train_ppo  # noqa: E402
+import validate_checkpoints  # noqa: E402
+
+
+def _row(step, force, torque, success=1.0, script_force=4.0, script_torque=1.0, need=0.9):
+    row = {"step": step, "model": f"checkpoints/ppo_{step}_steps.zip", "success_rate": success,
+           "mean_peak_force": force, "max_torque_ratio": torque, "scripted_mean_peak_force": script_force,
+           "scripted_max_torque_ratio": script_torque}
+    row["passes"] = all(summarize_runs.verdict(row, {"mean_peak_force": script_force,
+                                                     "max_torque_ratio": script_torque}, need))
+    return row
+
+
+def test_margin_is_the_tighter_bound():
+    # bounds: force 2 x 4 = 8 N, torque 1.2 x 1.0; 4 N uses half the force bound, 1.1 leaves 1.2/1.1 on torque
+    assert validate_checkpoints.margin(_row(1, 4.0, 1.1)) == pytest.approx(1.2 / 1.1)
+    assert validate_checkpoints.margin(_row(1, 6.4, 0.6)) == pytest.approx(8.0 / 6.4)
+    assert validate_checkpoints.margin(_row(1, 0.0, 0.6)) == pytest.approx(2.0)  # no contact: torque decides
+
+
+def test_the_rule_takes_the_safest_checkpoint_that_passes_everywhere():
+    rows = [  # step 100: passes, margin 1.2/1.15; step 200: passes, margin 1.2/1.0 (safest); step 300: fails once
+        _row(100, 3.0, 1.15), _row(100, 3.0, 1.0),
+        _row(200, 3.0, 1.0), _row(200, 2.0, 0.9),
+        _row(300, 1.0, 0.5), _row(300, 1.0, 1.3),
+    ]
+    choice = validate_checkpoints.select(rows)
+    assert choice["step"] == 200 and choice["passes_every_value"] and choice["margin"] == pytest.approx(1.2)
+    # a checkpoint below the success target never passes, however gentle
+    rows += [_row(400, 0.1, 0.1, success=0.85), _row(400, 0.1, 0.1)]
+    assert validate_checkpoints.select(rows)["step"] == 200
+
+
+def test_without_a_passing_checkpoint_the_most_values_passed_wins():
+    rows = [_row(100, 3.0, 1.3), _row(100, 3.0, 1.3),  # 0 of 2 values
+            _row(200, 3.0, 1.0), _row(200, 20.0, 1.0),  # 1 of 2
+            _row(300, 3.0, 1.25), _row(300, 3.0, 1.0)]  # 1 of 2, smaller margin than step 200? no: 200's is 8/20
+    choice = validate_checkpoints.select(rows)
+    assert not choice["passes_every_value"] and choice["values_passed"] == 1
+    assert choice["step"] == 300  # margin 1.2/1.25 = 0.96 beats 8/20 = 0.4
+
+
+def test_a_selected_checkpoint_is_the_reported_and_the_exported_model(tmp_path):
+    from stable_baselines3 import PPO
+
+    run = tmp_path / "run"
+    train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "512", "--n-envs", "2", "--out", str(run),
+                    "--eval-freq", "256", "--n-eval-episodes", "1", "--checkpoint-freq", "128", "--verbose", "0",
+                    "--override",
+                    json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 1, "vec_env": "dummy",
+                                "warm_start": None})])
+    steps = [s for s, _ in validate_checkpoints.candidates(run)]
+    assert len(steps) >= 2 and steps == sorted(steps)  # a checkpoint and the final model at least
+    assert summarize_runs.reported_model(run) == run / "final_model.zip"  # no selection: the last model
+    first = next(f for s, f in validate_checkpoints.candidates(run) if s == steps[0])
+    (run / "selected.json").write_text(json.dumps({"step": steps[0], "model": first.relative_to(run).as_posix()}))
+    assert summarize_runs.reported_model(run) == first
+
+    written = export_models.main(["--runs", str(tmp_path), "--glob", "run", "--out", str(tmp_path / "models")])[0]
+    chosen, last, exported = (PPO.load(f, device="cpu") for f in (first, run / "final_model.zip", written))
+    obs = np.random.default_rng(1).normal(size=(64, chosen.observation_space.shape[0])).astype(np.float32)
+    act = {name: m.predict(obs, deterministic=True)[0] for name, m in
+           (("chosen", chosen), ("last", last), ("exported", exported))}
+    assert np.array_equal(act["exported"], act["chosen"]) and not np.array_equal(act["exported"], act["last"])
+    stats = first.parent / first.name.replace("ppo_", "ppo_vecnormalize_").replace(".zip", ".pkl")
+    assert (written.parent / "vecnormalize.pkl").read_bytes() == stats.read_bytes()  # the checkpoint's own
+    assert json.loads((written.parent / "selected.json").read_text())["step"] == steps[0]
+    assert (written.parent / "eval" / "evaluations.npz").is_file() and (written.parent / "progress.csv").is_file()
+    # the exported folder reports its own final_model.zip (the chosen one): the checkpoint is not there
+    assert summarize_runs.reported_model(written.parent) == written
+    # --last exports the run's last model for an ablation, under its own folder name and without the selection
+    last_written = export_models.main(["--runs", str(tmp_path), "--glob", "run", "--out", str(tmp_path / "abl"),
+                                       "--last", "--suffix", "_laststep"])[0]
+    assert last_written.parent.name == "run"  # no _s<SEED> ending: the name is kept
+    assert np.array_equal(PPO.load(last_written, device="cpu").predict(obs, deterministic=True)[0], act["last"])
+    assert not (last_written.parent / "selected.json").exists()
+    assert (last_written.parent / "vecnormalize.pkl").read_bytes() == (run / "vecnormalize.pkl").read_bytes()
