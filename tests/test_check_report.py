@@ -33,3 +33,11 @@ def test_the_committed_twin_matches_itself_and_any_change_is_reported(tmp_path):
     assert len(problems) == 3
     assert problems[0].startswith("report.md differs") and "moving-goal?" in problems[0]
     assert any("summary.csv" in p for p in problems) and any("values differ" in p for p in problems)
+
+
+def test_numbers_agree_within_their_printed_precision_and_nothing_else_passes():
+    same = check_report.same_text
+    assert same("| 1 | moving-goal | 1.08e-14 | 1.13 |", "| 1 | moving-goal | 1.09e-14 | 1.13 |")  # another CPU
+    assert same("k,0.123456789012345\n", "k,0.123456789012399\n")
+    assert not same("a 1.13", "a 1.15") and not same("k,0.1234567", "k,0.1234999")
+    assert not same("moving-goal 1", "moving-goal? 1") and not same("a\n", "a\n\n")
