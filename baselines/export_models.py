@@ -6,7 +6,7 @@ the Adam optimiser's moment estimates reset to a fresh optimiser's, which halves
 (``predict`` never reads them); ``vecnormalize.pkl``, the observation statistics saved with that model; and the
 run's ``run_config.json``, ``timing.json``, ``run.json``, ``warm_start.json``, ``progress.csv`` and
 ``eval/evaluations.npz`` (what it was trained with, how long it took, its learning curve: ``summarize_runs.py
---runs baselines/models`` rebuilds the tables without the run folders). ``evaluate_policy.py --model
+--also-runs baselines/models`` rebuilds the tables without the run folders). ``evaluate_policy.py --model
 baselines/models/<run>/final_model.zip`` then checks a claim in a minute without retraining. To continue
 training, use the run's own checkpoints (they keep the optimiser).
 

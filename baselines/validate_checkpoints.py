@@ -47,10 +47,12 @@ def candidates(run: Path) -> list[tuple[int, Path]]:
 
 def margin(row: dict) -> float:
     """The smallest ratio bound / measured of the force and torque bounds in one validation row (> 1: inside)."""
+    from summarize_runs import PEAK_FORCE_FACTOR, TORQUE_RATIO_FACTOR  # issue 9's bounds, as verdict() uses them
+
     force = float(row["mean_peak_force"])
     torque = float(row["max_torque_ratio"])
-    bound_f = 2.0 * float(row["scripted_mean_peak_force"])
-    bound_t = 1.2 * float(row["scripted_max_torque_ratio"])
+    bound_f = PEAK_FORCE_FACTOR * float(row["scripted_mean_peak_force"])
+    bound_t = TORQUE_RATIO_FACTOR * float(row["scripted_max_torque_ratio"])
     return min(bound_f / force if force > 0 else float("inf"), bound_t / torque if torque > 0 else float("inf"))
 
 
