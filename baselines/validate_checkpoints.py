@@ -10,9 +10,13 @@ bounds, :func:`summarize_runs.verdict`). Prints, per checkpoint step, how many r
 
 ``--select`` applies the stopping rule and writes ``<run>/selected.json``, which ``summarize_runs.py`` and
 ``export_models.py`` then use as the run's reported model (:func:`summarize_runs.reported_model`). The rule
-(:func:`select`): among the checkpoints (and the final model) that pass at every validation value, the one with
-the largest safety margin, the smallest over values of ``min(force bound / force, torque bound / torque)``; if
-none passes, the one passing at the most values, then by margin. Later PPO updates can trade safety for speed
+(:func:`select`, ``--rule success-first``, the default since the second matrix): among the checkpoints (and the
+final model) that pass at every validation value, the one with the highest validation success (the smallest
+over values, then the mean), then the largest safety margin, the smallest over values of
+``min(force bound / force, torque bound / torque)``; if none passes, the one passing at the most values, then
+the same order. ``--rule margin`` is the first matrix's rule (margin straight after passing): it chose a
+checkpoint that only just passed on success (90-95 %) over later ones at 100 %, and that seed then failed the
+held-out success target, so success now ranks first. Later PPO updates can trade safety for speed
 (baselines/README.md), so the last model is not always the best one; the rule is fixed before the test.
 
     python baselines/validate_checkpoints.py --runs baselines/runs --glob 'ButtonPress-v0_goal_delta_s*' \\
@@ -30,6 +34,11 @@ import sys
 from pathlib import Path
 
 SELECTED_FILE = "selected.json"
+RULES = {  # --rule: its sentence in selected.json
+    "success-first": "highest validation success (min, then mean over values), then largest safety margin, among "
+                     "checkpoints passing every validation value",
+    "margin": "largest safety margin among checkpoints passing every validation value",
+}
 
 
 def candidates(run: Path) -> list[tuple[int, Path]]:
@@ -56,18 +65,77 @@ def margin(row: dict) -> float:
     return min(bound_f / force if force > 0 else float("inf"), bound_t / torque if torque > 0 else float("inf"))
 
 
-def select(rows: list[dict]) -> dict:
-    """The stopping rule (module docstring) over one run's validation rows; returns the chosen step's summary."""
+def select(rows: list[dict], rule: str = "success-first") -> dict:
+    """The stopping rule (module docstring) over one run's validation rows; returns the chosen step's summary.
+
+    Checkpoints are ranked by (passes every value, values passed, [min success, mean success,] margin, step):
+    the success terms only under ``success-first``; the later step wins a complete tie."""
+    if rule not in RULES:
+        raise ValueError(f"rule must be one of {sorted(RULES)}, got {rule!r}")
     by_step: dict[int, list[dict]] = {}
     for r in rows:
         by_step.setdefault(int(r["step"]), []).append(r)
     scored = []
     for step, group in by_step.items():
         passed = sum(bool(r["passes"]) for r in group)
-        scored.append((passed == len(group), passed, min(margin(r) for r in group), step, group[0]["model"]))
-    ok, passed, best_margin, step, model = max(scored)
-    return {"step": step, "model": model, "passes_every_value": ok, "values_passed": passed,
-            "values": len(by_step[step]), "margin": best_margin}
+        success = [float(r["success_rate"]) for r in group]
+        rank = (min(success), sum(success) / len(success)) if rule == "success-first" else ()
+        scored.append(((passed == len(group), passed, *rank, min(margin(r) for r in group), step), step))
+    key, step = max(scored)
+    group = by_step[step]
+    success = [float(r["success_rate"]) for r in group]
+    return {"step": step, "model": group[0]["model"], "passes_every_value": key[0], "values_passed": key[1],
+            "values": len(group), "min_success": min(success), "margin": min(margin(r) for r in group)}
+
+
+def validation_rows(runs: list[Path], common: list[str], need: float) -> list[dict]:
+    """Every checkpoint of every run beside the scripted moving goal at each validation value (one row each)."""
+    import evaluate_policy
+    import summarize_runs
+
+    first = candidates(runs[0])[0][1]
+    scripted = {r["stiffness"]: r for r in evaluate_policy.main(["--model", str(first), *common,
+                                                                 "--policies", "moving-goal"])
+                if r["policy"] == "moving-goal"}
+    rows = []
+    for run in runs:
+        for step, model in candidates(run):
+            for r in evaluate_policy.main(["--model", str(model), *common, "--policies", ""]):
+                s = scripted[r["stiffness"]]
+                ok = all(summarize_runs.verdict(r, s, need))
+                rows.append({"run": run.name, "step": step, "model": str(model.relative_to(run)),
+                             "stiffness": r["stiffness"], "success_rate": r["success_rate"],
+                             "mean_peak_force": r["mean_peak_force"], "max_torque_ratio": r["max_torque_ratio"],
+                             "scripted_mean_peak_force": s["mean_peak_force"],
+                             "scripted_max_torque_ratio": s["max_torque_ratio"],
+                             "mean_time_to_success": r["mean_time_to_success"], "passes": ok})
+    return rows
+
+
+NUMERIC = ("stiffness", "success_rate", "mean_peak_force", "max_torque_ratio", "scripted_mean_peak_force",
+           "scripted_max_torque_ratio")
+
+
+def earlier_rows(csv_file: Path, runs: list[Path], values: str, need: float) -> list[dict]:
+    """The rows of an earlier validation of ``runs`` (``--out``), checked to cover every checkpoint and value;
+    ``passes`` is judged again against ``need`` (the scripted reference is in each row)."""
+    import summarize_runs
+
+    if not csv_file.is_file():
+        raise SystemExit(f"--rows-from: no such file: {csv_file}")
+    with open(csv_file, newline="") as fh:
+        rows = [{**r, "step": int(r["step"]), **{c: float(r[c]) for c in NUMERIC}} for r in csv.DictReader(fh)]
+    for r in rows:
+        script = {"mean_peak_force": r["scripted_mean_peak_force"], "max_torque_ratio": r["scripted_max_torque_ratio"]}
+        r["passes"] = all(summarize_runs.verdict(r, script, need))
+        r.pop("selected", None)
+    wanted = sorted(float(v) for v in values.split(","))
+    for run in runs:
+        for step, _ in candidates(run):
+            got = sorted(r["stiffness"] for r in rows if r["run"] == run.name and r["step"] == step)
+            if got != wanted:
+                raise SystemExit(f"--rows-from {csv_file}: {run.name} step {step} has values {got}, not {wanted}")
+    return [r for r in rows if r["run"] in {run.name for run in runs}]
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -80,6 +148,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--success", type=float, default=None,
                    help="success rate a checkpoint needs at every value (default: the task's target)")
     p.add_argument("--select", action="store_true", help="write each run's selected.json (the stopping rule)")
+    p.add_argument("--rule", choices=sorted(RULES), default="success-first",
+                   help="how checkpoints that pass are ranked (module docstring; default success-first)")
+    p.add_argument("--rows-from", default=None, metavar="CSV",
+                   help="re-apply the rule to the rows of an earlier --out file of these runs instead of evaluating")
     p.add_argument("--out", required=True, help="CSV file to write")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -98,27 +170,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
     env_id = evaluate_policy.model_run_config(str(first)).get("env", "ButtonPress-v0")
     need = args.success if args.success is not None else summarize_runs.TARGET_SUCCESS.get(
         env_id, summarize_runs.DEFAULT_TARGET_SUCCESS)
-    scripted = {r["stiffness"]: r for r in evaluate_policy.main(["--model", str(first), *common,
-                                                                 "--policies", "moving-goal"])
-                if r["policy"] == "moving-goal"}
-    rows = []
-    for run in runs:
-        for step, model in candidates(run):
-            for r in evaluate_policy.main(["--model", str(model), *common, "--policies", ""]):
-                s = scripted[r["stiffness"]]
-                ok = all(summarize_runs.verdict(r, s, need))
-                rows.append({"run": run.name, "step": step, "model": str(model.relative_to(run)),
-                             "stiffness": r["stiffness"], "success_rate": r["success_rate"],
-                             "mean_peak_force": r["mean_peak_force"], "max_torque_ratio": r["max_torque_ratio"],
-                             "scripted_mean_peak_force": s["mean_peak_force"],
-                             "scripted_max_torque_ratio": s["max_torque_ratio"],
-                             "mean_time_to_success": r["mean_time_to_success"], "passes": ok})
+    if args.rows_from is not None:
+        rows = earlier_rows(Path(args.rows_from), runs, args.values, need)
+    else:
+        rows = validation_rows(runs, common, need)
     chosen = {}
     for run in runs:
-        choice = select([r for r in rows if r["run"] == run.name])
+        choice = select([r for r in rows if r["run"] == run.name], args.rule)
         chosen[run.name] = choice
         if args.select:
-            record = {**choice, "rule": "largest safety margin among checkpoints passing every validation value",
+            record = {**choice, "rule": RULES[args.rule],
                       "validation": {"seed": args.seed, "episodes": args.episodes, "values": args.values,
                                      "success_needed": need}}
             (run / SELECTED_FILE).write_text(json.dumps(record, indent=2) + "\n")
@@ -140,7 +201,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         print(f"~{step / 1e6:.2f} M env steps: {len(passed)}/{len(by_step[step])} runs pass ({', '.join(passed)})")
     for name, choice in chosen.items():
         print(f"{name}: {'selected' if args.select else 'would select'} step {choice['step']} ({choice['model']}), "
-              f"passes {choice['values_passed']}/{choice['values']} values, margin {choice['margin']:.3f}")
+              f"passes {choice['values_passed']}/{choice['values']} values, min success {choice['min_success']:.0%}, "
+              f"margin {choice['margin']:.3f}")
     return rows
 
 

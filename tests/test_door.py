@@ -67,6 +67,36 @@ def test_static_hinge_torque_equals_k_theta(stiffness):
     assert info["arc_deviation"] < 2e-3
 
 
+@pytest.mark.parametrize("seed", [3, 4])
+def test_hinge_friction_range_is_sampled_reported_and_holds_the_door(seed):
+    """``friction=(low, high)``: one friction loss per reset, in the model and in info; dry friction f holds the
+    door against an applied hinge torque tau < f (frictionless it would swing to tau / k) and, for tau > f, lets
+    it come to rest only inside the static band (tau - f) / k <= theta <= (tau + f) / k."""
+    k = 10.0
+    env = make(stiffness=k, friction=(2.0, 6.0))
+    u = env.unwrapped
+    _, info = env.reset(seed=seed)
+    f, dof = info["env_friction"], u.task.spring.dof
+    assert 2.0 <= f <= 6.0 and u.model.dof_frictionloss[dof] == f
+    other = env.reset(seed=seed + 10)[1]["env_friction"]
+    assert other != f  # drawn per reset
+    open_hand = np.zeros(7, dtype=np.float32)
+    open_hand[-1] = -1.0
+    for tau in (0.8 * f, f + 3.0):
+        env.reset(seed=seed)
+        for _ in range(150):  # 3 s, the hand away from the door
+            u.data.qfrc_applied[dof] = tau
+            _, _, _, _, info = env.step(open_hand)
+        theta = info["door_angle"]
+        assert info["env_friction"] == f and not info["grasped"]
+        if tau < f:
+            assert abs(theta) < 0.1 * tau / k  # held shut (frictionless: tau / k)
+        else:
+            assert (tau - f) / k - 0.01 <= theta <= (tau + f) / k + 0.01
+            assert abs(u.data.qvel[dof]) < 5e-3  # settled (MuJoCo's friction loss is a soft constraint: it creeps)
+    env.close()
+
+
 # -- ScLERP guiding poses --------------------------------------------------------------------------------------
 def test_sclerp_guiding_poses_lie_on_the_knob_arc_with_the_screw_axis_on_the_hinge():
     env = make(door_pos_range=(0.02, 0.02, 0.02), door_yaw_range=0.1)

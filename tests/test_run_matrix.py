@@ -89,8 +89,8 @@ def test_plan_reads_the_matrix_and_the_budgets_of_the_config_files(tmp_path):
     matrix = run_matrix.load_matrix()
     runs = run_matrix.plan(run_matrix.parse_args(["--runs-dir", str(tmp_path)]), matrix)
     extra = sum(len(s) - len(matrix["seeds"]) for t in matrix["tasks"].values() for s in t.get("seeds", {}).values())
-    assert len(runs) == len(matrix["tasks"]) * len(matrix["modes"]) * len(matrix["seeds"]) + extra == 29
-    assert [s["seed"] for s in runs if (s["env"], s["mode"]) == ("ButtonPress-v0", "goal_delta")] == [0, 1, 2, 3, 4]
+    assert len(runs) == len(matrix["tasks"]) * len(matrix["modes"]) * len(matrix["seeds"]) + extra == 34
+    assert [s["seed"] for s in runs if (s["env"], s["mode"]) == ("ButtonPress-v0", "goal_delta")] == list(range(10))
     for spec in runs:
         config = train_ppo.load_config(spec["env"], spec["mode"])
         assert spec["total"] == config["total_timesteps"]  # 0.4 M, demonstrations included
@@ -118,7 +118,7 @@ def test_run_all_sh_is_the_matrix_command(tmp_path):
                           capture_output=True, text=True, timeout=120, env={**_env(), "PYTHON": sys.executable})
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = [line for line in proc.stdout.splitlines() if line.startswith("would start: ")]
-    assert len(lines) == 29 and "ButtonPress-v0_goal_delta_s0 (400000 env steps, 1 CPU)" in lines[0]
+    assert len(lines) == 34 and "ButtonPress-v0_goal_delta_s0 (400000 env steps, 1 CPU)" in lines[0]
     assert not list(tmp_path.iterdir())  # a dry run trains nothing
 
 

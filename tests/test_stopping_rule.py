@@ -96,3 +96,53 @@ def test_a_selected_checkpoint_is_the_reported_and_the_exported_model(tmp_path):
     assert np.array_equal(PPO.load(last_written, device="cpu").predict(obs, deterministic=True)[0], act["last"])
     assert not (last_written.parent / "selected.json").exists()
     assert (last_written.parent / "vecnormalize.pkl").read_bytes() == (run / "vecnormalize.pkl").read_bytes()
+
+
+def test_success_first_ranks_validation_success_before_the_margin():
+    # step 100: passes at 90 % / 100 %, very gentle (margin 8/1); step 200: 100 % at both, margin 1.2/1.1
+    rows = [_row(100, 1.0, 0.5, success=0.9), _row(100, 1.0, 0.5),
+            _row(200, 3.0, 1.1), _row(200, 3.0, 1.0)]
+    assert validate_checkpoints.select(rows, "margin")["step"] == 100  # the first matrix's rule
+    choice = validate_checkpoints.select(rows)  # success-first, the default
+    assert choice["step"] == 200 and choice["min_success"] == 1.0
+    assert choice["margin"] == pytest.approx(1.2 / 1.1)
+    # equal success: the margin decides, as before
+    rows += [_row(300, 2.0, 0.9), _row(300, 2.0, 0.9)]
+    assert validate_checkpoints.select(rows)["step"] == 300
+    # success never lifts a checkpoint that fails a bound above one that passes everywhere
+    rows += [_row(400, 30.0, 0.9), _row(400, 1.0, 0.9)]  # 30 N > 2 x 4 N
+    assert validate_checkpoints.select(rows)["step"] == 300
+    with pytest.raises(ValueError, match="rule"):
+        validate_checkpoints.select(rows, "fastest")
+
+
+def test_rows_from_reapplies_a_rule_without_evaluating(tmp_path):
+    run = tmp_path / "ButtonPress-v0_goal_delta_s0"
+    (run / "checkpoints").mkdir(parents=True)
+    for step in (100, 200):
+        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    (run / "run_config.json").write_text(json.dumps({"env": "ButtonPress-v0"}))
+    rows = [_row(100, 1.0, 0.5, success=0.9), _row(100, 1.0, 0.5), _row(200, 3.0, 1.1), _row(200, 3.0, 1.0)]
+    for r, k in zip(rows, (100.0, 800.0, 100.0, 800.0)):
+        r.update(run=run.name, stiffness=k, mean_time_to_success=1.0)
+    earlier = tmp_path / "earlier.csv"
+    import csv
+
+    with open(earlier, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    args = ["--runs", str(tmp_path), "--glob", "ButtonPress-*", "--values", "100,800", "--rows-from", str(earlier)]
+    for rule, step in (("margin", 100), ("success-first", 200)):
+        validate_checkpoints.main([*args, "--rule", rule, "--select", "--out", str(tmp_path / f"{rule}.csv")])
+        chosen = json.loads((run / "selected.json").read_text())
+        assert chosen["step"] == step and chosen["rule"] == validate_checkpoints.RULES[rule]
+        with open(tmp_path / f"{rule}.csv", newline="") as fh:
+            assert {int(r["step"]) for r in csv.DictReader(fh) if r["selected"] == "True"} == {step}
+    # the bounds are judged again from the rows: at a 95 % target step 100 fails a value, so even the margin
+    # rule (which took 100 above) takes 200
+    validate_checkpoints.main([*args, "--rule", "margin", "--success", "0.95", "--select",
+                               "--out", str(tmp_path / "strict.csv")])
+    assert json.loads((run / "selected.json").read_text())["step"] == 200
+    with pytest.raises(SystemExit, match="values"):  # rows missing a value are refused
+        validate_checkpoints.main([*args[:5], "100,400,800", *args[6:], "--out", str(tmp_path / "x.csv")])

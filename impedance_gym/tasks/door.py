@@ -49,8 +49,8 @@ class DoorOpenTask(Task):
     all six axes (:mod:`impedance_gym.controller`); the policy moves the desired pose x_d and commands the
     idealised grasp (a weld between the hand and the door that engages at the current relative pose when
     the probe tip is within 1 cm of the knob's grasp site and the hand z axis within 0.25 rad of the site's z
-    axis, see :class:`impedance_gym.simulation.WeldGrasp`). The hinge stiffness is hidden from the observation
-    and reported in ``info["env_stiffness"]``.
+    axis, see :class:`impedance_gym.simulation.WeldGrasp`). The hinge stiffness and friction are hidden from the
+    observation and reported in ``info["env_stiffness"]`` and ``info["env_friction"]``.
 
     Nominal geometry (world, m): hinge axis the vertical line through (0.155, 0.445), knob grasp site at
     (0.65, -0.05, 0.90), door normal (into the door) (0.707, 0.707, 0). Over 30 degrees the knob travels
@@ -96,7 +96,7 @@ class DoorOpenTask(Task):
     (N m: the hinge spring plus damper torque, positive when it resists opening; static: ``k * angle``),
     ``arc_deviation`` (m: distance of the probe tip from the ideal knob arc, the circle of radius 0.70 m
     about the hinge axis at knob height) and ``arc_deviation_max`` (its maximum over the env steps while
-    grasped), ``env_stiffness`` and the door geometry (``hinge_pos``, ``hinge_axis``, ``knob_pos``).
+    grasped), ``env_stiffness``, ``env_friction`` and the door geometry (``hinge_pos``, ``hinge_axis``, ``knob_pos``).
 
     ## Starting State
     Arm at a ready posture (hand 0.61 m in front of the mount, 0.87 m high, pointing down) plus
@@ -115,7 +115,7 @@ class DoorOpenTask(Task):
     |---|---|---|
     | ``stiffness`` | 10.0 | hinge spring, N m/rad (> 0); a float or ``(low, high)`` sampled uniformly per reset |
     | ``hinge_damping`` | 0.5 | hinge damping, N m s/rad |
-    | ``friction`` | 0.0 | hinge friction loss, N m |
+    | ``friction`` | 0.0 | hinge friction loss, N m (>= 0); a float or ``(low, high)`` sampled uniformly per reset |
     | ``target_angle`` | 0.5236 | success angle, rad (30 degrees; 0 < target <= 1.0) |
     | ``door_pos_range`` | (0.02, 0.02, 0.0) | half-widths (m) of the uniform offset of the hinge |
     | ``door_yaw_range`` | 0.0 | max yaw (rad, <= 0.2) of the door about its hinge axis, uniform |
@@ -130,6 +130,8 @@ class DoorOpenTask(Task):
       overshoots the target and settles short of it, which the old rule counted as a success.)
     * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
       rewards are unchanged; the PPO baselines train with them).
+    * Unversioned: ``friction`` may be a ``(low, high)`` range sampled per reset (after the stiffness; a fixed
+      value draws nothing, so seeded episodes at the defaults are unchanged); ``info["env_friction"]``.
     """
 
     scene_file = "door_open.xml"
@@ -145,7 +147,7 @@ class DoorOpenTask(Task):
         self,
         stiffness: float | tuple[float, float] = 10.0,
         hinge_damping: float = 0.5,
-        friction: float = 0.0,
+        friction: float | tuple[float, float] = 0.0,
         target_angle: float = math.radians(30.0),
         door_pos_range: tuple[float, float, float] = (0.02, 0.02, 0.0),
         door_yaw_range: float = 0.0,
@@ -153,13 +155,13 @@ class DoorOpenTask(Task):
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
-        self.friction = check_nonnegative("friction", friction)
+        self.friction_range = check_range("friction", friction)
         self.target_angle = check_nonnegative("target_angle", target_angle, positive=True, upper=1.0)
         self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
         self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
         self.hold_time = check_nonnegative("hold_time", hold_time, upper=10.0)
         self.spring = SpringJoint("door_hinge", self.stiffness_range, self.hinge_damping, HINGE_RANGE,
-                                  frictionloss=self.friction, spring_ref=0.0)  # fmt: skip
+                                  frictionloss=self.friction_range, spring_ref=0.0)  # fmt: skip
         self.arc_deviation_max = 0.0
         self._hold_start: float | None = None  # simulated time (s) the current hold began, None outside one
 
@@ -176,6 +178,11 @@ class DoorOpenTask(Task):
     @property
     def env_stiffness(self) -> float:
         return self.spring.stiffness
+
+    @property
+    def env_friction(self) -> float:
+        """The hinge friction loss (N m) of this episode."""
+        return self.spring.frictionloss
 
     # -- geometry the policy may know -------------------------------------------------------------
     def _place_door(self, pos: np.ndarray, yaw: float) -> None:
@@ -235,7 +242,7 @@ class DoorOpenTask(Task):
         self._place_door(pos, yaw)
         self.arc_deviation_max = 0.0
         self._hold_start = None
-        return {"env_stiffness": self.env_stiffness, **self._geometry_info()}
+        return {"env_stiffness": self.env_stiffness, "env_friction": self.env_friction, **self._geometry_info()}
 
     def _geometry_info(self) -> dict[str, Any]:
         return {"hinge_pos": self.hinge_pos.copy(), "hinge_axis": self.hinge_axis.copy(),
@@ -281,6 +288,7 @@ class DoorOpenTask(Task):
         info = {
             "is_success": bool(success),
             "env_stiffness": self.env_stiffness,
+            "env_friction": self.env_friction,
             "door_angle": angle,
             "door_max_angle": self.max_door_angle,
             "hold_elapsed": elapsed,
