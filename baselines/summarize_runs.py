@@ -189,12 +189,28 @@ def replot_held_out(results: Path) -> list[Path]:
     return written
 
 
+def model_digest(model: Path) -> str:
+    """SHA-256 of a model file: what a cached held-out table was evaluated on."""
+    import hashlib
+
+    return hashlib.sha256(model.read_bytes()).hexdigest()
+
+
+def cache_record(csv_file: Path) -> Path:
+    """The file beside a held-out table that names the model it evaluated (``held_out/<run>.model.json``)."""
+    return csv_file.with_suffix(".model.json")
+
+
 def read_cached(csv_file: Path, model: Path, values: str, episodes: int) -> list[dict] | None:
-    """The rows of an earlier held-out evaluation of ``model`` with the same stiffness values and episode count
-    (written after the model), else None: lets the summary be rebuilt while other runs still train."""
+    """The rows of an earlier held-out evaluation of this very ``model`` (its SHA-256 in :func:`cache_record`)
+    with the same stiffness values and episode count, else None: lets the summary be rebuilt while other runs
+    still train, and never reuses a table after the stopping rule chose another checkpoint."""
     import pandas as pd
 
-    if not csv_file.is_file() or csv_file.stat().st_mtime < model.stat().st_mtime:
+    record = cache_record(csv_file)
+    if not csv_file.is_file() or not record.is_file():
+        return None
+    if json.loads(record.read_text()).get("sha256") != model_digest(model):
         return None
     df = pd.read_csv(csv_file)
     wanted = sorted(float(v) for v in values.split(",") if v.strip())
@@ -232,7 +248,11 @@ def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int,
         args = ["--model", str(model), "--stiffness-values", values,
                 "--episodes", str(episodes), "--seed", str(seed), "--policies", policies, "--out", str(csv_file)]
         cached = read_cached(csv_file, model, values, episodes)
-        for row in cached if cached is not None else evaluate_policy.main(args):
+        if cached is None:
+            cached = evaluate_policy.main(args)
+            cache_record(csv_file).write_text(json.dumps(
+                {"model": model.relative_to(run_dir).as_posix(), "sha256": model_digest(model)}, indent=2) + "\n")
+        for row in cached:
             ppo = row["policy"] == "ppo"
             rows.append({"env": r["env"], "action_mode": r["action_mode"], "seed": r["seed"] if ppo else None,
                          "model": model.relative_to(run_dir).as_posix() if ppo else None, **row})

@@ -3,6 +3,7 @@ the run's reported model (summarize_runs.reported_model, export_models.py). Need
 
 from __future__ import annotations
 
+import csv
 import json
 import sys
 from pathlib import Path
@@ -123,11 +124,9 @@ def test_rows_from_reapplies_a_rule_without_evaluating(tmp_path):
         (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
     (run / "run_config.json").write_text(json.dumps({"env": "ButtonPress-v0"}))
     rows = [_row(100, 1.0, 0.5, success=0.9), _row(100, 1.0, 0.5), _row(200, 3.0, 1.1), _row(200, 3.0, 1.0)]
-    for r, k in zip(rows, (100.0, 800.0, 100.0, 800.0)):
+    for r, k in zip(rows, (100.0, 800.0, 100.0, 800.0), strict=True):
         r.update(run=run.name, stiffness=k, mean_time_to_success=1.0)
     earlier = tmp_path / "earlier.csv"
-    import csv
-
     with open(earlier, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -146,3 +145,21 @@ def test_rows_from_reapplies_a_rule_without_evaluating(tmp_path):
     assert json.loads((run / "selected.json").read_text())["step"] == 200
     with pytest.raises(SystemExit, match="values"):  # rows missing a value are refused
         validate_checkpoints.main([*args[:5], "100,400,800", *args[6:], "--out", str(tmp_path / "x.csv")])
+
+
+def test_a_held_out_table_is_reused_only_for_the_model_it_evaluated(tmp_path):
+    # the stopping rule can move a run's reported model to an older checkpoint file: a cached table must then be
+    # evaluated again, whatever the files' times say
+    first, other = tmp_path / "ppo_100_steps.zip", tmp_path / "ppo_200_steps.zip"
+    first.write_bytes(b"model one")
+    other.write_bytes(b"model two")
+    table = tmp_path / "held_out" / "run.csv"
+    table.parent.mkdir()
+    table.write_text("policy,stiffness,episodes,success_rate\nppo,50.0,20,1.0\nppo,200.0,20,0.9\n")
+    assert summarize_runs.read_cached(table, first, "50,200", 20) is None  # no record of the model: not reused
+    summarize_runs.cache_record(table).write_text(json.dumps({"sha256": summarize_runs.model_digest(first)}))
+    rows = summarize_runs.read_cached(table, first, "50,200", 20)
+    assert [r["success_rate"] for r in rows] == [1.0, 0.9]
+    assert summarize_runs.read_cached(table, other, "50,200", 20) is None  # another checkpoint
+    assert summarize_runs.read_cached(table, first, "50,200,800", 20) is None  # other values
+    assert summarize_runs.read_cached(table, first, "50,200", 10) is None  # other episode count
