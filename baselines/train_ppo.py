@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost")
+            "torque_cost", "bc_anchor")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -372,6 +372,12 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
     vec_kind = run.get("vec_env", "subproc")
     if vec_kind not in VEC_ENVS:
         raise SystemExit(f"vec_env must be one of {VEC_ENVS}, got {vec_kind!r}")
+    if run.get("bc_anchor"):  # checked before any env step: it anchors to the warm start's demonstrations
+        from warm_start import anchor_settings
+
+        anchor_settings(run["bc_anchor"])
+        if not run.get("warm_start"):
+            raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
 
     out = Path(args.out)
     final = out / "final_model.zip"
@@ -381,6 +387,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 "warm_start": run.get("warm_start"), "rank_env_kwargs": run.get("rank_env_kwargs"),
                 "force_cost": run.get("force_cost"), **({"torque_cost": run["torque_cost"]}
                                                          if run.get("torque_cost") else {}),
+                **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
                 "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
@@ -525,6 +532,10 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             _restore_eval_history(evaluation, out / "eval" / "evaluations.npz", start_step)
             evaluation.n_calls = start_step // n_envs  # the evaluation schedule counts vector steps since step 0
         extra = list(callbacks or [])
+        if run.get("bc_anchor"):  # keeps fine-tuning near the warm start's demonstrations (warm_start.py)
+            from warm_start import anchor_callback
+
+            extra.insert(0, anchor_callback(out, run["bc_anchor"], args.seed, int(model.n_steps) * n_envs))
         callback_list = CallbackList([WallClockLimit(args.max_wall_time), evaluation, checkpoint, *extra])
 
         def stop(signum, frame):  # SIGTERM (kill, a batch scheduler) saves like the wall-time limit does

@@ -47,6 +47,13 @@ DEFAULTS: dict[str, Any] = {
     "value_coef": 0.5,
 }
 KEYS = frozenset(DEFAULTS)
+DEMOS_FILE = "demonstrations.npz"  # in the run folder: every labelled step of the warm start
+ANCHOR_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 1e-4,  # Adam step size of the anchor's first rollout
+    "decay": 0.99,  # per PPO rollout: the step size of rollout k is learning_rate * decay ** k
+    "steps": 20,  # Adam steps per rollout (a fresh optimiser each): as many as one PPO update of the configs
+    "batch_size": 256,
+}
 
 
 def settings(config: dict[str, Any] | bool) -> dict[str, Any]:
@@ -227,8 +234,84 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
                   seeds=[DEMO_SEED_BASE + 10_000 * int(seed), next_seed - 1])
     Path(out).mkdir(parents=True, exist_ok=True)
     (Path(out) / "warm_start.json").write_text(json.dumps(record, indent=2) + "\n")
+    # the script-labelled steps (raw observations), for a later BC anchor (BCAnchor) and a resumed run
+    np.savez_compressed(Path(out) / DEMOS_FILE, obs=np.concatenate([e["obs"] for e in episodes]),
+                        actions=np.concatenate([e["actions"] for e in episodes]))
     for row in record["rounds"]:
         print(f"warm start round {row['round']} ({row['driver']} acting, {row['episodes']} episodes, "
               f"{row['steps']} steps): success {row['success']:.0%}, bc loss {row['bc_loss']:.4g}, "
               f"value loss {row['value_loss']:.4g}", flush=True)
     return steps
+
+
+def anchor_settings(config: dict[str, Any] | bool) -> dict[str, Any]:
+    """The BC anchor's settings: ``ANCHOR_DEFAULTS`` updated by ``config`` (True: the defaults); unknown keys and
+    out-of-range values refused."""
+    given = {} if config is True else dict(config)
+    unknown = set(given) - set(ANCHOR_DEFAULTS)
+    if unknown:
+        raise SystemExit(f"bc_anchor: unknown keys {sorted(unknown)}; known: {sorted(ANCHOR_DEFAULTS)}")
+    out = {**ANCHOR_DEFAULTS, **given}
+    checks = {"learning_rate": lambda v: 0 < v <= 1e-2, "decay": lambda v: 0 < v <= 1,
+              "steps": lambda v: isinstance(v, int) and v >= 1, "batch_size": lambda v: isinstance(v, int) and v >= 1}
+    for key, ok in checks.items():
+        value = out[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok(value):
+            raise SystemExit(f"bc_anchor: bad {key} {value!r}")
+    return out
+
+
+def anchor_callback(run_dir: str | Path, config: dict[str, Any] | bool, seed: int, rollout_steps: int):
+    """A stable-baselines3 callback that keeps PPO fine-tuning near the warm start's demonstrations (a BC anchor,
+    after DAPG, Rajeswaran et al. 2018, with interleaved instead of summed losses).
+
+    Before every PPO update (``on_rollout_end``), ``steps`` Adam steps of the behaviour-cloning loss of the warm
+    start (the policy's mean action against the script's label, MSE) on minibatches of the run's own
+    ``demonstrations.npz``, normalised with the training VecNormalize's current statistics, at a step size
+    ``learning_rate * decay ** k`` for the k-th rollout since the warm start. Training-time only: the evaluated
+    env and model format are unchanged. Resume-exact: k comes from the step count, the minibatches from
+    ``(seed, k)`` and the optimiser is fresh each rollout, so the callback carries no state of its own."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = anchor_settings(config)
+    run_dir = Path(run_dir)
+    demos = run_dir / DEMOS_FILE
+    record = run_dir / "warm_start.json"
+    if not demos.is_file() or not record.is_file():
+        raise SystemExit(f"bc_anchor needs the warm start's {DEMOS_FILE} and warm_start.json in {run_dir}")
+    first_step = int(json.loads(record.read_text())["steps"])
+
+    class BCAnchor(BaseCallback):
+        def _on_training_start(self) -> None:
+            data = np.load(demos)
+            self.demo_obs, self.demo_act = data["obs"], torch.as_tensor(data["actions"], dtype=torch.float32)
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            policy, env = self.model.policy, self.model.get_env()
+            k = max(0, (int(self.model.num_timesteps) - first_step) // rollout_steps - 1)
+            lr = cfg["learning_rate"] * cfg["decay"] ** k
+            obs = env.normalize_obs(self.demo_obs) if isinstance(env, VecNormalize) and env.norm_obs else self.demo_obs
+            obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+            rng = np.random.default_rng([int(seed), k])
+            params = [*policy.pi_features_extractor.parameters(), *policy.mlp_extractor.policy_net.parameters(),
+                      *policy.action_net.parameters()]
+            optimiser = torch.optim.Adam(params, lr=lr)
+            policy.set_training_mode(True)
+            for _ in range(cfg["steps"]):
+                idx = torch.as_tensor(rng.integers(0, len(obs_t), size=cfg["batch_size"]))
+                features = policy.extract_features(obs_t[idx], policy.pi_features_extractor)
+                mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+                loss = torch.mean((mean - self.demo_act[idx]) ** 2)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+            policy.set_training_mode(False)
+            self.logger.record("bc_anchor/loss", float(loss.detach()))
+            self.logger.record("bc_anchor/learning_rate", lr)
+
+    return BCAnchor()

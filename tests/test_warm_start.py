@@ -245,3 +245,92 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
     rows = evaluate_policy.main(["--model", str(final), "--stiffness-values", "200", "--episodes", "1",
                                  "--policies", ""])
     assert rows[0]["policy"] == "ppo"
+
+
+# -- the BC anchor (warm_start.anchor_callback, config key bc_anchor) ----------------------------------------------
+ANCHORED = {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 2}, "bc_anchor": {"steps": 5}}
+
+
+def _anchor_run(tmp_path, name: str, extra: dict | None = None, steps: int = 512):
+    out = tmp_path / name
+    train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", str(steps), "--n-envs", "2", "--seed", "1",
+                    "--out", str(out), "--eval-freq", "100000", "--n-eval-episodes", "1", "--checkpoint-freq",
+                    "256", "--verbose", "0", "--override", json.dumps({**ANCHORED, **(extra or {})})])
+    return out
+
+
+def _demo_loss(model, out) -> float:
+    """The warm start's BC loss (mean action against the script's labels) of ``model`` on the run's demonstrations."""
+    import pickle
+
+    import torch
+
+    data = np.load(out / warm_start.DEMOS_FILE)
+    with open(out / "vecnormalize.pkl", "rb") as fh:
+        obs = pickle.load(fh).normalize_obs(data["obs"])
+    with torch.no_grad():
+        mean = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32)).distribution.mean
+    return float(torch.mean((mean - torch.as_tensor(data["actions"], dtype=torch.float32)) ** 2))
+
+
+def test_anchor_settings_are_checked():
+    assert warm_start.anchor_settings(True) == warm_start.ANCHOR_DEFAULTS
+    for bad in ({"decay": 1.5}, {"decay": 0}, {"steps": 0}, {"steps": 2.5}, {"learning_rate": True},
+                {"batch_size": "x"}, {"lr": 1e-4}):
+        with pytest.raises(SystemExit, match="bc_anchor"):
+            warm_start.anchor_settings(bad)
+
+
+def test_an_anchor_needs_a_warm_start_and_is_refused_before_any_env_step(tmp_path):
+    with pytest.raises(SystemExit, match="needs a warm_start"):
+        _anchor_run(tmp_path, "none", {"warm_start": None})
+    with pytest.raises(SystemExit, match="bc_anchor: bad decay"):
+        _anchor_run(tmp_path, "bad", {"bc_anchor": {"decay": 2.0}})
+    assert not (tmp_path / "none" / "monitor").exists() and not (tmp_path / "bad" / warm_start.DEMOS_FILE).exists()
+
+
+def test_the_anchor_keeps_ppo_near_the_demonstrations_and_follows_its_schedule(tmp_path):
+    from stable_baselines3 import PPO
+
+    # a large PPO step size pulls the policy off the clone; the anchor pulls it back towards the labels
+    loose = {"learning_rate": 3e-3, "n_epochs": 4}
+    free = _anchor_run(tmp_path, "free", {**loose, "bc_anchor": None})
+    anchored = _anchor_run(tmp_path, "anchored", {**loose, "bc_anchor": {"steps": 20, "learning_rate": 1e-3}})
+    assert (free / warm_start.DEMOS_FILE).read_bytes() == (anchored / warm_start.DEMOS_FILE).read_bytes()
+    loss_free = _demo_loss(PPO.load(free / "final_model.zip", device="cpu"), free)
+    loss_anchored = _demo_loss(PPO.load(anchored / "final_model.zip", device="cpu"), anchored)
+    assert loss_anchored < 0.5 * loss_free
+    # one row per PPO rollout (2 envs x 64 steps), the step size decaying by `decay` per rollout
+    import csv
+
+    with open(anchored / "progress.csv") as fh:
+        rates = [float(r["bc_anchor/learning_rate"]) for r in csv.DictReader(fh) if r.get("bc_anchor/learning_rate")]
+    assert rates == pytest.approx([1e-3, 0.99e-3])  # (512 - 258 warm-start steps) // 128: two rollouts
+    assert json.loads((anchored / "run_config.json").read_text())["bc_anchor"] == {"steps": 20,
+                                                                                    "learning_rate": 1e-3}
+
+
+def test_a_resumed_anchored_run_continues_the_anchor_schedule(tmp_path):
+    """The anchor keeps no state of its own: after a kill and a resume its step sizes go on from the step count,
+    exactly as in the uninterrupted run."""
+    import csv
+
+    from test_run_matrix import StopAfterFirstCheckpoint
+
+    def argv(out):
+        return ["--env", "ButtonPress-v0", "--total-timesteps", "1024", "--n-envs", "2", "--seed", "1", "--out",
+                str(out), "--eval-freq", "100000", "--n-eval-episodes", "1", "--checkpoint-freq", "256",
+                "--verbose", "0", "--override", json.dumps(ANCHORED)]
+
+    def rates(out):
+        with open(out / "progress.csv") as fh:
+            return [(int(float(r["time/total_timesteps"])), float(r["bc_anchor/learning_rate"]))
+                    for r in csv.DictReader(fh) if r.get("bc_anchor/learning_rate")]
+
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    train_ppo.main(argv(whole))
+    with pytest.raises(KeyboardInterrupt):
+        train_ppo.main(argv(part), callbacks=[StopAfterFirstCheckpoint(part)])
+    train_ppo.main(argv(part))
+    assert [s["start_step"] for s in json.loads((part / train_ppo.RUN_FILE).read_text())["sessions"]] == [258, 514]
+    assert len(rates(whole)) == 6 and rates(part) == rates(whole)
