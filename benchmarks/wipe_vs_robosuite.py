@@ -252,7 +252,10 @@ def main() -> None:
           f"{' '.join(sys.argv[1:]) or '(defaults)'}\n")  # fmt: skip
     print(tables(wipe, robosuite))
     if args.json:
-        args.json.write_text(json.dumps({"machine": machine, "args": vars(args) | {"json": str(args.json)},
+        # the robosuite interpreter by its venv-relative name only: a committed result names no folder of this machine
+        named = {"json": str(args.json), "robosuite_python": args.robosuite_python and
+                 str(Path(*Path(args.robosuite_python).parts[-3:]))}
+        args.json.write_text(json.dumps({"machine": machine, "args": vars(args) | named,
                                          "wipe": wipe, "robosuite": robosuite}, indent=1) + "\n")  # fmt: skip
 
 
