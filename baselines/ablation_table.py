@@ -29,6 +29,7 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "laststep": "the final recipe's last model (0.4 M steps) instead of the checkpoint the stopping rule chose",
     "torquecost": "torque_cost wrapper on top (ratio above 0.97, scale 0.05, weight 0.2), stopping rule",
     "force3": "force_penalty 3 instead of 10 in the training reward, stopping rule",
+    "force3_torque3": "force_penalty 3 and torque_penalty 3 instead of 10 and 10, stopping rule",
     "bcanchor": "bc_anchor on top (BC steps on the demonstrations before every PPO update), stopping rule",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
