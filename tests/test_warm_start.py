@@ -149,31 +149,40 @@ def test_evaluation_runs_the_plain_registered_env(tmp_path, monkeypatch):
         evaluate_policy.main(["--model", str(final), "--episodes", "1", "--env-kwargs", '{"stiffness": 5}'])
 
 
-def test_contact_force_cost_wrapper_charges_the_steps_peak_force():
-    import wrappers
-
-    env = wrappers.ContactForceCost(gymnasium.make("ButtonPress-v0", stiffness=400.0), threshold=0.5, scale=2.0,
-                                    weight=10.0)
+def _beside_plain(env, seed: int, costs) -> int:
+    """The moving-goal script drives ``env`` (a cost wrapper on ButtonPress-v0 at 400 N/m) and a plain env on the
+    same actions; every step, ``costs(info, sim)`` gives the expected {info key: cost}: each must be in info and
+    the reward must be the plain one less their sum. Returns the number of steps with a cost charged."""
     plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
     try:
         policy = make_policy("moving-goal", plain)
-        (obs, info), _ = env.reset(seed=3), plain.reset(seed=3)
+        (obs, info), _ = env.reset(seed=seed), plain.reset(seed=seed)
         charged = 0
         for _ in range(300):
             action = policy(obs, info)
             obs, reward, term, trunc, info = env.step(action)
             _, plain_reward, *_ = plain.step(action)
-            force = env.unwrapped.sim.step_peak_force
-            expected = 10.0 * min(1.0, max(0.0, force - 0.5) / 2.0)
-            assert info["reward_contact_force"] == pytest.approx(expected, abs=1e-12)
-            assert reward == pytest.approx(plain_reward - expected, abs=1e-12)  # the same episode, less the cost
-            charged += expected > 0
+            expected = costs(env.unwrapped.sim)
+            for key, cost in expected.items():
+                assert info[key] == pytest.approx(cost, abs=1e-12)
+            assert reward == pytest.approx(plain_reward - sum(expected.values()), abs=1e-12)  # same episode, less
+            charged += sum(expected.values()) > 0
             if term or trunc:
                 break
-        assert charged > 0  # the press pushes more than 0.5 N
+        return charged
     finally:
         env.close()
         plain.close()
+
+
+def test_contact_force_cost_wrapper_charges_the_steps_peak_force():
+    import wrappers
+
+    env = wrappers.ContactForceCost(gymnasium.make("ButtonPress-v0", stiffness=400.0), threshold=0.5, scale=2.0,
+                                    weight=10.0)
+    charged = _beside_plain(env, 3, lambda sim: {
+        "reward_contact_force": 10.0 * min(1.0, max(0.0, sim.step_peak_force - 0.5) / 2.0)})
+    assert charged > 0  # the press pushes more than 0.5 N
     for bad in ({"threshold": 1.0}, {"threshold": 1, "scale": 0, "weight": 1}, {"threshold": -1, "scale": 1,
                                                                                   "weight": 1}):
         with pytest.raises(SystemExit, match="force_cost"):
@@ -186,29 +195,19 @@ def test_torque_ratio_cost_charges_the_steps_torque_ratio_on_top_of_the_force_co
     force, torque = {"threshold": 0.5, "scale": 2.0, "weight": 1.0}, {"threshold": 0.8, "scale": 0.1, "weight": 3.0}
     env = wrappers.training_wrapper(force, torque)(gymnasium.make("ButtonPress-v0", stiffness=400.0))
     assert isinstance(env, wrappers.TorqueRatioCost) and isinstance(env.env, wrappers.ContactForceCost)
+    charged_torque = []
+
+    def costs(sim):
+        t_cost = 3.0 * min(1.0, max(0.0, sim.step_torque_ratio - 0.8) / 0.1)
+        charged_torque.append(t_cost > 0)
+        return {"reward_contact_force": 1.0 * min(1.0, max(0.0, sim.step_peak_force - 0.5) / 2.0),
+                "reward_torque_ratio": t_cost}
+
+    _beside_plain(env, 4, costs)
+    assert any(charged_torque)  # the script's press passes 0.8 of the peak torques
     plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
-    try:
-        policy = make_policy("moving-goal", plain)
-        (obs, info), _ = env.reset(seed=4), plain.reset(seed=4)
-        charged = 0
-        for _ in range(300):
-            action = policy(obs, info)
-            obs, reward, term, trunc, info = env.step(action)
-            _, plain_reward, *_ = plain.step(action)
-            sim = env.unwrapped.sim
-            f_cost = 1.0 * min(1.0, max(0.0, sim.step_peak_force - 0.5) / 2.0)
-            t_cost = 3.0 * min(1.0, max(0.0, sim.step_torque_ratio - 0.8) / 0.1)
-            assert info["reward_contact_force"] == pytest.approx(f_cost, abs=1e-12)
-            assert info["reward_torque_ratio"] == pytest.approx(t_cost, abs=1e-12)
-            assert reward == pytest.approx(plain_reward - f_cost - t_cost, abs=1e-12)
-            charged += t_cost > 0
-            if term or trunc:
-                break
-        assert charged > 0  # the script's press passes 0.8 of the peak torques
-    finally:
-        env.close()
-        plain.close()
     assert wrappers.training_wrapper(None, None)(plain) is plain
+    plain.close()
     with pytest.raises(SystemExit, match="torque_cost"):
         wrappers.check_force_cost({"threshold": 1.0}, "torque_cost")
 
