@@ -32,6 +32,10 @@ from impedance_gym.tasks.base import Task
 from impedance_gym.validation import check_choice, check_int, check_nonnegative
 
 REWARD_TYPES = ("dense", "sparse")
+# how the optional safety costs are charged (``safety_cost``): "step" every step from that step's force / torque
+# ratio; "peak" only when the episode's running maximum grows, so an episode pays at most the weight, once, for
+# its peak (the quantity issue 9's targets judge: mean peak force and max torque ratio per episode)
+SAFETY_COST_FORMS = ("step", "peak")
 FT_NOISE_PER = ("physics_step", "control_step")  # how often the F/T noise is drawn (``ft_noise_per``)
 SUCCESS_BONUS = 10.0  # dense reward on the success step
 # weight of the per-step torque penalty: at most 0.1 per step, so that saturating now and then (contact impacts)
@@ -58,6 +62,9 @@ COMMON_ARGUMENT_ROWS = (
     "its true properties; tasks that state none pay nothing); ``info['reward_force']`` |",
     "| ``torque_penalty`` | 0.0 | weight of the per-step cost ``torque_penalty * min(1, max(0, max_torque_ratio "
     "- 1))`` for commanding beyond the peak torques; ``info['reward_torque']`` |",
+    '| ``safety_cost`` | "step" | how the two costs are charged: "step", every step from that step\'s F and ratio; '
+    '"peak", by the growth of the episode\'s running maxima (the cost terms telescope to ``weight * min(1, ...)`` of '
+    "the episode's peak: at most the weight per episode) |",
     "| ``max_goal_offset`` | 0.1 | m: x_d is kept this close to the hand, so the goal pushes at most K_P times it "
     "(15 N) |",
     "| ``max_goal_angle`` | 0.5 | rad: x_d's orientation is kept this close to the hand's (at most 75 N m) |",
@@ -85,8 +92,10 @@ def fill_docstring(doc: str | None, task_class: type[Task] | None = None) -> str
                 "true, hidden properties" + ("" if states_force else "; this task states none, so ``force_penalty`` "
                                              "charges nothing") + ") and ``torque = torque_penalty * min(1, max(0, "
                 "max_torque_ratio - 1))`` for commanding beyond a peak torque; in ``info[\"reward_force\"]``, "
-                "``[\"reward_torque\"]``. The PPO baselines train with ``force_penalty=1, torque_penalty=10`` and "
-                "are evaluated without them (``baselines/README.md``).")
+                "``[\"reward_torque\"]``; ``safety_cost=\"peak\"`` charges them by the growth of the episode's "
+                "running maxima instead, so an episode pays each weight at most once, for its peak. The PPO "
+                "baselines train with the weights of their configs (``baselines/configs/``) and are evaluated "
+                "without them (``baselines/README.md``).")
         doc = doc.replace("{safety costs}", textwrap.fill(text, 108, break_on_hyphens=False).replace("\n", indent))
     if task_class is not None and "{action space}" in doc:
         text = action_space_doc(task_class.task_box, task_class.grasp is not None)
@@ -119,6 +128,7 @@ class InteractionEnv(gym.Env):
         max_force: float | None = 50.0,
         force_penalty: float = 0.0,
         torque_penalty: float = 0.0,
+        safety_cost: str = "step",
         max_goal_offset: float = MAX_GOAL_OFFSET,
         max_goal_angle: float = MAX_GOAL_ANGLE,
         render_mode: str | None = None,
@@ -139,6 +149,8 @@ class InteractionEnv(gym.Env):
         self.max_force = math.inf if max_force is None else check_nonnegative("max_force", max_force, positive=True)
         self.force_penalty = check_nonnegative("force_penalty", force_penalty, upper=100.0)
         self.torque_penalty = check_nonnegative("torque_penalty", torque_penalty, upper=100.0)
+        self.safety_cost = check_choice("safety_cost", safety_cost, SAFETY_COST_FORMS)
+        self._charged = [0.0, 0.0]  # "peak" form: the fractions of the two weights this episode has paid so far
         check_choice("orientation_error", orientation_error, ORIENTATION_MODES)
         if controller_backend is not None:
             check_choice("controller_backend", controller_backend, BACKENDS)
@@ -230,15 +242,22 @@ class InteractionEnv(gym.Env):
         return reward, terms
 
     def _safety_costs(self) -> dict[str, float]:
+        """The two optional costs of this step: ``weight * fraction`` with the fraction of this step ("step") or
+        the growth of the episode's largest fraction so far ("peak"; the fractions are monotone in F and in the
+        ratio, so the largest fraction is the episode peak's)."""
         sim = self.sim
-        force = 0.0
+        fractions = [0.0, 0.0]
         if self.force_penalty:
             needed = self.task.needed_force()
             if needed is not None:
-                excess = sim.step_peak_force - needed - FORCE_MARGIN
-                force = self.force_penalty * min(1.0, max(0.0, excess / FORCE_SCALE))
-        torque = self.torque_penalty * min(1.0, max(0.0, sim.step_torque_ratio - 1.0)) if self.torque_penalty else 0.0
-        return {"force": force, "torque": torque}
+                fractions[0] = min(1.0, max(0.0, (sim.step_peak_force - needed - FORCE_MARGIN) / FORCE_SCALE))
+        if self.torque_penalty:
+            fractions[1] = min(1.0, max(0.0, sim.step_torque_ratio - 1.0))
+        if self.safety_cost == "peak":
+            charged = self._charged
+            self._charged = [max(f, c) for f, c in zip(fractions, charged, strict=True)]
+            fractions = [new - old for new, old in zip(self._charged, charged, strict=True)]
+        return {"force": self.force_penalty * fractions[0], "torque": self.torque_penalty * fractions[1]}
 
     # -- Gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -251,6 +270,7 @@ class InteractionEnv(gym.Env):
         reset_info = self.task.initialize_episode(sim.model, sim.data, self.np_random)
         sim.start_episode(READY_QPOS + self.np_random.uniform(-READY_QPOS_NOISE, READY_QPOS_NOISE, size=7))
         self._kp_scale[:] = 1.0
+        self._charged = [0.0, 0.0]
         obs = self._observation()
         self._last_obs = obs
         self._potential = self.task.potential()

@@ -283,3 +283,40 @@ def test_the_optional_safety_costs_charge_force_beyond_the_need_and_torque_beyon
     assert info["is_success"] and total < 0.2
     with pytest.raises(ValueError, match="force_penalty"):
         make(force_penalty=-1.0)
+
+
+def test_peak_safety_costs_telescope_to_the_weight_times_the_episode_peak():
+    """safety_cost="peak": the same slam as above, side by side with the "step" form (the same physics); each step
+    pays only the growth of the running maximum, so the episode's force and torque terms sum to the weight times
+    the fraction of the episode's peak force and max torque ratio, at most the weight, while the "step" form pays
+    every step of the impact; the other reward terms are equal."""
+    kwargs = {"action_mode": "goal_absolute", "stiffness": 400.0, "button_pos_range": (0.0, 0.0, 0.0),
+              "force_penalty": 1.0, "torque_penalty": 0.5}
+    peak, step = make(safety_cost="peak", **kwargs), make(**kwargs)
+    u = peak.unwrapped
+    low, high = u.task.task_box
+    action = np.zeros(6)
+    action[:3] = 2.0 * (u.task.button_top + 0.05 * u.task.button_axis - low) / (high - low) - 1.0
+    for episode in range(2):  # the second episode starts from nothing charged
+        peak.reset(seed=episode)
+        step.reset(seed=episode)
+        sums = {"peak": np.zeros(2), "step": np.zeros(2)}
+        for _ in range(100):
+            _, r_peak, terminated, truncated, info = peak.step(action)
+            _, r_step, *_, step_info = step.step(action)
+            assert info["peak_force"] == step_info["peak_force"]  # the cost form never changes the physics
+            assert min(info["reward_force"], info["reward_torque"]) >= 0.0
+            for name, i in (("peak", info), ("step", step_info)):
+                sums[name] += (i["reward_force"], i["reward_torque"])
+            assert r_peak + info["reward_force"] + info["reward_torque"] == pytest.approx(
+                r_step + step_info["reward_force"] + step_info["reward_torque"], abs=1e-9)
+            if terminated or truncated:
+                break
+        sim = u.sim
+        fraction_f = min(1.0, max(0.0, (sim.peak_force - 2.0 - 2.0) / 10.0))
+        fraction_t = min(1.0, max(0.0, sim.max_torque_ratio - 1.0))
+        assert fraction_f > 0.5 and fraction_t > 0.1  # the slam crosses both thresholds
+        assert sums["peak"] == pytest.approx([1.0 * fraction_f, 0.5 * fraction_t], abs=1e-12)
+        assert sums["step"].sum() > sums["peak"].sum() + 0.5  # the step form pays on every step of the impact
+    with pytest.raises(ValueError, match="safety_cost"):
+        make(safety_cost="episode")

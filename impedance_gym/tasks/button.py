@@ -101,7 +101,8 @@ class ButtonPressTask(Task):
       ``stiffness`` must be > 0, ``travel`` >= 1 mm, ``button_pos_range`` <= 0.1 m; booleans and strings are
       refused as numbers.)
     * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
-      rewards are unchanged; the PPO baselines train with them).
+      rewards are unchanged; the PPO baselines train with them), and ``safety_cost`` ("step" by default;
+      "peak" charges each cost once per episode, for its peak).
     """
 
     scene_file = "button_press.xml"

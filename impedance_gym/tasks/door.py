@@ -129,7 +129,8 @@ class DoorOpenTask(Task):
       grasped was enough, and ``hold_time=0`` restores that rule: with a truly stationary goal the door
       overshoots the target and settles short of it, which the old rule counted as a success.)
     * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
-      rewards are unchanged; the PPO baselines train with them).
+      rewards are unchanged; the PPO baselines train with them), and ``safety_cost`` ("step" by default;
+      "peak" charges each cost once per episode, for its peak).
     * Unversioned: ``friction`` may be a ``(low, high)`` range sampled per reset (after the stiffness; a fixed
       value draws nothing, so seeded episodes at the defaults are unchanged); ``info["env_friction"]``.
     """

@@ -142,7 +142,8 @@ class KnobTurnTask(Task):
     * v0: initial release. (Unversioned changes since: the reset ``info`` holds every key a step's has;
       ``stiffness`` must be > 0; booleans and strings are refused as numbers.)
     * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
-      rewards are unchanged; the PPO baselines train with them).
+      rewards are unchanged; the PPO baselines train with them), and ``safety_cost`` ("step" by default;
+      "peak" charges each cost once per episode, for its peak).
     """
 
     scene_file = "knob_turn.xml"

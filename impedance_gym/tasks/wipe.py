@@ -136,7 +136,8 @@ class WipeTask(Task):
     ## Version History
     * v0: initial release.
     * Unversioned: the optional safety costs ``force_penalty`` and ``torque_penalty`` (0 by default, so v0's
-      rewards are unchanged; the PPO baselines train with them).
+      rewards are unchanged; the PPO baselines train with them), and ``safety_cost`` ("step" by default;
+      "peak" charges each cost once per episode, for its peak).
     """
 
     scene_file = "wipe.xml"
