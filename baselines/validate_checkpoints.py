@@ -5,8 +5,10 @@ demonstrations and the held-out test seeds 1000... of ``summarize_runs.py``) and
 training range only (``--values``), so choosing here never looks at the held-out test. A checkpoint passes when,
 at every validation value, its success is at least ``--success`` (default: the task's target, 90 % for the button,
 80 % otherwise) and its mean peak force and max torque ratio are within 2x and 1.2x the script's (issue 9's
-bounds, :func:`summarize_runs.verdict`). Prints, per checkpoint step, how many runs pass, and writes every row to
-``--out`` (CSV).
+bounds, :func:`summarize_runs.verdict`). ``--env-kwargs`` adds env kwargs to every validation episode (the
+checkpoints' and the script's alike), e.g. a training-time hinge friction range of the door, so that validation
+samples the training distribution and not only its stiffness values. Prints, per checkpoint step, how many runs
+pass, and writes every row to ``--out`` (CSV).
 
 ``--select`` applies the stopping rule and writes ``<run>/selected.json``, which ``summarize_runs.py`` and
 ``export_models.py`` then use as the run's reported model (:func:`summarize_runs.reported_model`). The rule
@@ -152,6 +154,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                    help="how checkpoints that pass are ranked (module docstring; default success-first)")
     p.add_argument("--rows-from", default=None, metavar="CSV",
                    help="re-apply the rule to the rows of an earlier --out file of these runs instead of evaluating")
+    p.add_argument("--env-kwargs", default=None, metavar="JSON",
+                   help="extra env kwargs for every validation episode, e.g. a training friction range "
+                        "'{\"friction\": [0, 12]}' (default: the plain registered env)")
     p.add_argument("--out", required=True, help="CSV file to write")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -166,6 +171,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
     if out.is_dir():
         raise SystemExit(f"--out {out} is a directory")
     common = ["--stiffness-values", args.values, "--episodes", str(args.episodes), "--seed", str(args.seed)]
+    try:
+        env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
+    except ValueError as exc:
+        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+    if not isinstance(env_kwargs, dict) or {"stiffness", "action_mode"} & set(env_kwargs):
+        raise SystemExit("--env-kwargs must be a JSON object without stiffness (--values sets it) and action_mode")
+    if env_kwargs:
+        if args.rows_from is not None:
+            raise SystemExit("--env-kwargs is for evaluating; --rows-from re-judges rows already evaluated")
+        common += ["--env-kwargs", json.dumps(env_kwargs)]
     first = candidates(runs[0])[0][1]
     env_id = evaluate_policy.model_run_config(str(first)).get("env", "ButtonPress-v0")
     need = args.success if args.success is not None else summarize_runs.TARGET_SUCCESS.get(
@@ -181,7 +196,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         if args.select:
             record = {**choice, "rule": RULES[args.rule],
                       "validation": {"seed": args.seed, "episodes": args.episodes, "values": args.values,
-                                     "success_needed": need}}
+                                     "success_needed": need, **({"env_kwargs": env_kwargs} if env_kwargs else {})}}
             (run / SELECTED_FILE).write_text(json.dumps(record, indent=2) + "\n")
     for r in rows:
         r["selected"] = chosen[r["run"]]["step"] == r["step"]

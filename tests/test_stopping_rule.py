@@ -163,3 +163,39 @@ def test_a_held_out_table_is_reused_only_for_the_model_it_evaluated(tmp_path):
     assert summarize_runs.read_cached(table, other, "50,200", 20) is None  # another checkpoint
     assert summarize_runs.read_cached(table, first, "50,200,800", 20) is None  # other values
     assert summarize_runs.read_cached(table, first, "50,200", 10) is None  # other episode count
+
+
+def test_env_kwargs_reach_every_validation_episode_and_the_record(tmp_path, monkeypatch):
+    """--env-kwargs (e.g. the door's training friction range): the script's and every checkpoint's validation
+    episodes get them, selected.json records them; bad values are refused before any episode."""
+    import evaluate_policy
+
+    run = tmp_path / "DoorOpen-v0_goal_delta_s0"
+    (run / "checkpoints").mkdir(parents=True)
+    for step in (100, 200):
+        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    calls = []
+
+    def fake_main(argv):
+        calls.append(argv)
+        policy = "moving-goal" if argv[argv.index("--policies") + 1] else "ppo"
+        return [{"policy": policy, "stiffness": 5.0, "success_rate": 1.0, "mean_peak_force": 9.0,
+                 "max_torque_ratio": 0.9, "mean_time_to_success": 2.0}]
+
+    monkeypatch.setattr(evaluate_policy, "main", fake_main)
+    monkeypatch.setattr(evaluate_policy, "model_run_config", lambda model: {"env": "DoorOpen-v0"})
+    args = ["--runs", str(tmp_path), "--glob", "DoorOpen-*", "--values", "5", "--episodes", "2", "--select"]
+    friction = {"friction": [0.0, 12.0]}
+    validate_checkpoints.main([*args, "--env-kwargs", json.dumps(friction), "--out", str(tmp_path / "v.csv")])
+    assert len(calls) == 3  # the script once, then both checkpoints
+    for argv in calls:
+        assert json.loads(argv[argv.index("--env-kwargs") + 1]) == friction
+    assert json.loads((run / "selected.json").read_text())["validation"]["env_kwargs"] == friction
+    calls.clear()
+    for bad in ('{"stiffness": 10}', '{"action_mode": "goal_absolute"}', "[1, 2]", "{friction"):
+        with pytest.raises(SystemExit, match="env-kwargs"):
+            validate_checkpoints.main([*args, "--env-kwargs", bad, "--out", str(tmp_path / "x.csv")])
+    with pytest.raises(SystemExit, match="rows-from"):
+        validate_checkpoints.main([*args, "--env-kwargs", json.dumps(friction), "--rows-from", str(tmp_path / "v.csv"),
+                                   "--out", str(tmp_path / "x.csv")])
+    assert not calls  # refused before any episode
