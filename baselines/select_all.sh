@@ -12,9 +12,6 @@ RUNS=${1:-baselines/runs}
 # task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-20 N*m/rad) and episodes
 declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20)
 declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=10)
-# task_mode: env kwargs of every validation episode, where a config trains on more than a stiffness range (the
-# door's goal_delta: hinge friction U(0, 12) N*m), so that validation samples the training distribution
-declare -A EXTRA=([DoorOpen-v0_goal_delta]='{"friction": [0.0, 12.0]}')
 mkdir -p baselines/results/validation
 jobs_running() { jobs -rp | wc -l; }
 pids=()
@@ -23,7 +20,7 @@ for env in ButtonPress-v0 KnobTurn-v0 DoorOpen-v0; do
     compgen -G "$RUNS/${env}_${mode}_s*/checkpoints" >/dev/null || continue
     while [ "$(jobs_running)" -ge "${PARALLEL:-2}" ]; do sleep 2; done
     "$PY" baselines/validate_checkpoints.py --runs "$RUNS" --glob "${env}_${mode}_s*" --values "${VALUES[$env]}" \
-      --episodes "${EPISODES[$env]}" ${EXTRA[${env}_${mode}]:+--env-kwargs "${EXTRA[${env}_${mode}]}"} --select --out "baselines/results/validation/${env}_${mode}.csv" \
+      --episodes "${EPISODES[$env]}" --select --out "baselines/results/validation/${env}_${mode}.csv" \
       > "$RUNS/validate_${env}_${mode}.log" 2>&1 &
     pids+=("$!")
   done
