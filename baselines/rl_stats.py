@@ -14,6 +14,7 @@ per training seed, one column per task x held-out stiffness -- of success rates 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import warnings
 from typing import Any
@@ -46,6 +47,19 @@ def import_rliable():
     return library, metrics
 
 
+@contextlib.contextmanager
+def _seeded_global_rng(seed: int):
+    """rliable 1.2's StratifiedBootstrap draws its resampling indices from NumPy's *global* RNG
+    (``np.random.choice`` in ``update_indices``) and ignores the ``random_state`` it is given, so without this the
+    intervals change from call to call. Seeds the global RNG for the call and restores its state after."""
+    state = np.random.get_state()  # noqa: NPY002 (rliable's own RNG is the legacy global one)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 def interval_estimates(scores: dict[str, np.ndarray], seed: int = 0, reps: int = REPS) -> dict[str, dict[str, Any]]:
     """IQM and mean with 95 % stratified bootstrap intervals per algorithm: ``{algo: {"iqm": (point, low,
     high), "mean": (...)}}``."""
@@ -54,7 +68,7 @@ def interval_estimates(scores: dict[str, np.ndarray], seed: int = 0, reps: int =
     def aggregate(x):
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
-    with warnings.catch_warnings():  # arch 7: "random_state is deprecated" (rliable 1.2 passes it)
+    with warnings.catch_warnings(), _seeded_global_rng(seed):  # arch 7: "random_state is deprecated"
         warnings.simplefilter("ignore", FutureWarning)
         points, intervals = rly.get_interval_estimates(
             {k: np.asarray(v, dtype=float) for k, v in scores.items()}, aggregate, reps=reps,
@@ -69,7 +83,7 @@ def probability_of_improvement(scores: dict[str, np.ndarray], pairs: list[tuple[
     """P(X > Y) (Mann-Whitney, averaged over tasks) with its 95 % stratified bootstrap interval, per pair."""
     rly, metrics = import_rliable()
     data = {f"{x}|{y}": (np.asarray(scores[x], dtype=float), np.asarray(scores[y], dtype=float)) for x, y in pairs}
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _seeded_global_rng(seed):
         warnings.simplefilter("ignore", FutureWarning)
         points, intervals = rly.get_interval_estimates(
             data, metrics.probability_of_improvement, reps=reps, confidence_interval_size=CONFIDENCE,

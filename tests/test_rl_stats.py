@@ -36,6 +36,24 @@ def test_probability_of_improvement():
     assert tie[("x", "y")][0] == pytest.approx(0.5)  # ties count one half
 
 
+def test_intervals_are_reproducible_and_leave_numpys_global_rng_alone():
+    """rliable 1.2 resamples with NumPy's global RNG whatever random_state it is given: the same seed gives the
+    same intervals (it did not: the committed tables changed from run to run), another seed other ones, and the
+    caller's global RNG stream is where it was."""
+    rng = np.random.default_rng(0)
+    scores = {"a": rng.uniform(size=(3, 10)), "b": rng.uniform(size=(3, 10))}
+    np.random.seed(123)  # noqa: NPY002 (the legacy global RNG is what rliable uses)
+    expected_next = np.random.random()  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002
+    first = rl_stats.interval_estimates(scores, reps=200)
+    assert np.random.random() == expected_next  # noqa: NPY002 (the global stream is untouched)
+    assert rl_stats.interval_estimates(scores, reps=200) == first
+    assert rl_stats.interval_estimates(scores, seed=1, reps=200)["a"]["iqm"][1:] != first["a"]["iqm"][1:]
+    pairs = [("a", "b")]
+    assert (rl_stats.probability_of_improvement(scores, pairs, reps=200)
+            == rl_stats.probability_of_improvement(scores, pairs, reps=200))
+
+
 def _row(policy, mode, seed, k, success, force, torque):
     return {"env": "ButtonPress-v0", "action_mode": mode, "seed": seed, "policy": policy, "stiffness": k,
             "episodes": 20, "success_rate": success, "mean_peak_force": force, "max_peak_force": force,
