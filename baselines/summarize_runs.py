@@ -248,11 +248,15 @@ def held_out(runs: list[dict[str, Any]], root: Path, values: str, episodes: int,
         args = ["--model", str(model), "--stiffness-values", values,
                 "--episodes", str(episodes), "--seed", str(seed), "--policies", policies, "--out", str(csv_file)]
         cached = read_cached(csv_file, model, values, episodes)
+        if cached is not None and policies and not any(row["policy"] == "moving-goal" for row in cached):
+            cached = None  # written when another run held the script's rows: evaluate again, with them
         if cached is None:
             cached = evaluate_policy.main(args)
             cache_record(csv_file).write_text(json.dumps(
                 {"model": model.relative_to(run_dir).as_posix(), "sha256": model_digest(model)}, indent=2) + "\n")
         for row in cached:
+            if row["policy"] != "ppo" and not policies:
+                continue  # one block of scripted rows per task and mode, whatever an earlier summary cached
             ppo = row["policy"] == "ppo"
             rows.append({"env": r["env"], "action_mode": r["action_mode"], "seed": r["seed"] if ppo else None,
                          "model": model.relative_to(run_dir).as_posix() if ppo else None, **row})

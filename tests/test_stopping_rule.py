@@ -165,6 +165,38 @@ def test_a_held_out_table_is_reused_only_for_the_model_it_evaluated(tmp_path):
     assert summarize_runs.read_cached(table, first, "50,200", 10) is None  # other episode count
 
 
+def test_held_out_keeps_one_scripted_block_per_task_and_mode_whatever_the_cache_holds(tmp_path, monkeypatch):
+    """Tables cached by summaries over other globs may each hold the script's rows (or the first run's may lack
+    them): the held-out rows keep exactly one scripted block per task and mode, evaluated if no table has it."""
+    import evaluate_policy
+
+    calls = []
+
+    def fake_main(argv):
+        calls.append(argv)
+        script = [{"policy": "moving-goal", "stiffness": 50.0, "success_rate": 1.0}] if argv[
+            argv.index("--policies") + 1] else []
+        return [{"policy": "ppo", "stiffness": 50.0, "success_rate": 0.5}, *script]
+
+    monkeypatch.setattr(evaluate_policy, "main", fake_main)
+    runs = []
+    for seed, policies in ((0, ""), (1, "moving-goal")):  # s0's table lacks the script, s1's has it
+        run = tmp_path / f"ButtonPress-v0_goal_delta_s{seed}"
+        run.mkdir()
+        (run / "final_model.zip").write_bytes(f"model {seed}".encode())
+        table = tmp_path / "out" / "held_out" / f"{run.name}.csv"
+        table.parent.mkdir(parents=True, exist_ok=True)
+        script = "moving-goal,50.0,20,1.0\n" if policies else ""
+        table.write_text("policy,stiffness,episodes,success_rate\nppo,50.0,20,0.5\n" + script)
+        summarize_runs.cache_record(table).write_text(json.dumps(
+            {"sha256": summarize_runs.model_digest(run / "final_model.zip")}))
+        runs.append({"run": run.name, "env": "ButtonPress-v0", "action_mode": "goal_delta", "seed": seed, "dir": run})
+    rows = summarize_runs.held_out(runs, tmp_path, "50", 20, 1000, tmp_path / "out")
+    assert [r["policy"] for r in rows].count("moving-goal") == 1
+    assert len(calls) == 1 and calls[0][calls[0].index("--policies") + 1] == "moving-goal"  # s0, with the script
+    assert [r["seed"] for r in rows if r["policy"] == "ppo"] == [0, 1]
+
+
 def test_env_kwargs_reach_every_validation_episode_and_the_record(tmp_path, monkeypatch):
     """--env-kwargs (e.g. the door's training friction range): the script's and every checkpoint's validation
     episodes get them, selected.json records them; bad values are refused before any episode."""
