@@ -28,17 +28,22 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "torquepenalty10": "torque_penalty 10 (the button's weight; the previous recipe), last model",
     "laststep": "the final recipe's last model (0.4 M steps) instead of the checkpoint the stopping rule chose",
     "torquecost": "torque_cost wrapper on top (ratio above 0.97, scale 0.05, weight 0.2), stopping rule",
-    "force3": "force_penalty 3 instead of 10 in the training reward, stopping rule",
-    "force3_torque3": "force_penalty 3 and torque_penalty 3 instead of 10 and 10, stopping rule",
-    "bcanchor": "bc_anchor on top (BC steps on the demonstrations before every PPO update), stopping rule",
+    "stepcost": "costs charged every step (safety_cost step), force 10, torque 10: the previous recipe, stopping rule",
+    "force3": "step costs, force_penalty 3 instead of 10 (else the previous recipe), stopping rule",
+    "force3_torque3": "step costs, force_penalty 3 and torque_penalty 3 (else the previous recipe), stopping rule",
+    "bcanchor": "bc_anchor on top of the previous recipe (BC steps before every PPO update), stopping rule",
+    "peak10": "peak costs with torque_penalty 10 instead of 30 (the first pilot), stopping rule",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",
+    "peakfriction12": "friction U(0, 12) N m and the button's peak costs (torque 30) in training, validated on "
+                      "that friction range, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
 FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
-    "ButtonPress-v0": "the final recipe (force 10, torque 10, gamma 0.995, travels 5/7.5/10 mm), stopping rule",
+    "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; gamma 0.995, travels 5/7.5/10 mm), "
+                      "stopping rule",
     "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
     "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 
@@ -70,7 +75,8 @@ def _table(held, root: Path, env_id: str) -> str:
     rows = []
     for file in sorted((root / "ablation").glob(f"{env_id}_goal_delta_*_s*.csv")):
         match = re.fullmatch(rf"{re.escape(env_id)}_goal_delta_(.+)_s(\d+)", file.stem)
-        rows.append((match.group(1), int(match.group(2)), pd.read_csv(file).set_index("stiffness")))
+        df = pd.read_csv(file)
+        rows.append((match.group(1), int(match.group(2)), df[df["policy"] == "ppo"].set_index("stiffness")))
     final = held[(held["policy"] == "ppo") & (held["env"] == env_id) & (held["action_mode"] == "goal_delta")]
     for seed, g in final.groupby("seed"):
         rows.append(("final", int(seed), g.set_index("stiffness")))
