@@ -33,6 +33,7 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "force3_torque3": "step costs, force_penalty 3 and torque_penalty 3 (else the previous recipe), stopping rule",
     "bcanchor": "bc_anchor on top of the previous recipe (BC steps before every PPO update), stopping rule",
     "peak10": "peak costs with torque_penalty 10 instead of 30 (the first pilot), stopping rule",
+    "torquecost95": "torque_cost wrapper on top (per step, ratio above 0.95, scale 0.1, weight 2), stopping rule",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",
