@@ -159,6 +159,18 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def parse_env_kwargs(text: str, param: str = "stiffness") -> dict[str, Any]:
+    """``--env-kwargs`` checked: a JSON object that sets neither ``action_mode`` (the model's) nor ``param`` (the
+    values the evaluation sweeps); SystemExit otherwise, before any episode."""
+    try:
+        extra = json.loads(text)
+    except ValueError as exc:
+        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+    if not isinstance(extra, dict) or "action_mode" in extra or param in extra:
+        raise SystemExit(f"--env-kwargs must be a JSON object without action_mode and {param}")
+    return extra
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     args = parse_args(argv)
     from impedance_gym.policies import make_policy
@@ -166,12 +178,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     run = model_run_config(args.model)
     env_id = args.env or run.get("env", "ButtonPress-v0")
     mode = args.action_mode or run.get("action_mode", "goal_delta")
-    try:
-        extra = json.loads(args.env_kwargs)
-    except ValueError as exc:
-        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
-    if not isinstance(extra, dict) or "action_mode" in extra or args.param in extra:
-        raise SystemExit("--env-kwargs must be a JSON object without action_mode and the --param kwarg")
+    extra = parse_env_kwargs(args.env_kwargs, args.param)
     # the plain registered env: only the action mode (the model's format) and the --param value are set; what
     # training added (the safety costs of the training reward, a stiffness range) is not carried over
     base_kwargs = {**extra, "action_mode": mode}

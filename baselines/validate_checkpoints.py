@@ -171,12 +171,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     if out.is_dir():
         raise SystemExit(f"--out {out} is a directory")
     common = ["--stiffness-values", args.values, "--episodes", str(args.episodes), "--seed", str(args.seed)]
-    try:
-        env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
-    except ValueError as exc:
-        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
-    if not isinstance(env_kwargs, dict) or {"stiffness", "action_mode"} & set(env_kwargs):
-        raise SystemExit("--env-kwargs must be a JSON object without stiffness (--values sets it) and action_mode")
+    env_kwargs = evaluate_policy.parse_env_kwargs(args.env_kwargs) if args.env_kwargs else {}  # --values: stiffness
     if env_kwargs:
         if args.rows_from is not None:
             raise SystemExit("--env-kwargs is for evaluating; --rows-from re-judges rows already evaluated")
