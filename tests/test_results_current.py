@@ -43,3 +43,24 @@ def test_every_selected_model_is_the_committed_one():
             assert json.loads(record.read_text())["step"] == steps.pop()
             checked += 1
     assert checked, "no validation table records a selection"
+
+
+def test_sync_readme_tables_pastes_by_caption_and_header():
+    """baselines/sync_readme_tables.py replaces a stale table whose caption's count changed, keeps the prose and
+    other tables, and refuses a source table the README lacks."""
+    import sys
+
+    sys.path.insert(0, str(BASELINES))
+    from sync_readme_tables import sync
+
+    readme = ("# R\n\ntext\n\n**Task / mode: 1 of 3 seeds meet every target**\n\n| run | k = 1 |\n|---|---|\n"
+              "| seed 0 | 0% |\n\nmore text\n\n| other | x |\n|---|---|\n| a | 1 |\n")
+    source = "**Task / mode: 3 of 3 seeds meet every target**\n\n| run | k = 1 |\n|---|---|\n| seed 0 | 100% |\n"
+    out, n = sync(readme, source)
+    assert n == 1
+    assert "**Task / mode: 3 of 3 seeds meet every target**" in out and "| seed 0 | 100% |" in out
+    assert "| seed 0 | 0% |" not in out and "1 of 3" not in out
+    assert "more text" in out and "| a | 1 |" in out and out.endswith("\n")
+    assert sync(out, source) == (out, 1)  # idempotent
+    with pytest.raises(SystemExit, match="no table"):
+        sync(readme, "**Other task**\n\n| run | k = 1 |\n|---|---|\n| seed 0 | 1 |\n")
