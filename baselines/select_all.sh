@@ -9,8 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
 RUNS=${1:-baselines/runs}
-# task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-40 N*m/rad) and episodes
-declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20,40)
+# task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-20 N*m/rad) and episodes
+declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20)
 declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=10)
 mkdir -p baselines/results/validation
 jobs_running() { jobs -rp | wc -l; }
