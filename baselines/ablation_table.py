@@ -33,7 +33,9 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "force3_torque3": "step costs, force_penalty 3 and torque_penalty 3 (else the previous recipe), stopping rule",
     "bcanchor": "bc_anchor on top of the previous recipe (BC steps before every PPO update), stopping rule",
     "peak10": "peak costs with torque_penalty 10 instead of 30 (the first pilot), stopping rule",
-    "torquecost95": "torque_cost wrapper on top (per step, ratio above 0.95, scale 0.1, weight 2), stopping rule",
+    "torquecost95": "the final recipe, trained before the matrix (pilot: seeds 2, 4; then fresh seeds 10-13), "
+                    "stopping rule",
+    "peak30": "no torque_cost wrapper (the previous matrix's peak-cost recipe: force 10, torque 30), stopping rule",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",
@@ -43,8 +45,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
 FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
-    "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; gamma 0.995, travels 5/7.5/10 mm), "
-                      "stopping rule",
+    "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; torque_cost above 0.95; gamma 0.995, "
+                      "travels 5/7.5/10 mm), stopping rule",
     "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
     "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 
