@@ -12,6 +12,10 @@ RUNS=${1:-baselines/runs}
 # task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-20 N*m/rad) and episodes
 declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20)
 declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=10)
+# task: validation settings (env kwargs; every value under each): the button at its shortest and longest training
+# travel (5 and 10 mm, configs' rank_env_kwargs), so that a checkpoint that cannot yet press the stiffest training
+# button (800 N/m x 10 mm = 8 N) is not chosen; knob and door: the plain env
+declare -A SETTINGS=([ButtonPress-v0]='[{}, {"travel": 0.01}]')
 mkdir -p baselines/results/validation
 jobs_running() { jobs -rp | wc -l; }
 pids=()
@@ -20,7 +24,8 @@ for env in ButtonPress-v0 KnobTurn-v0 DoorOpen-v0; do
     compgen -G "$RUNS/${env}_${mode}_s*/checkpoints" >/dev/null || continue
     while [ "$(jobs_running)" -ge "${PARALLEL:-2}" ]; do sleep 2; done
     "$PY" baselines/validate_checkpoints.py --runs "$RUNS" --glob "${env}_${mode}_s*" --values "${VALUES[$env]}" \
-      --episodes "${EPISODES[$env]}" --select --out "baselines/results/validation/${env}_${mode}.csv" \
+      --episodes "${EPISODES[$env]}" ${SETTINGS[$env]:+--env-kwargs "${SETTINGS[$env]}"} --select \
+      --out "baselines/results/validation/${env}_${mode}.csv" \
       > "$RUNS/validate_${env}_${mode}.log" 2>&1 &
     pids+=("$!")
   done

@@ -7,8 +7,10 @@ at every validation value, its success is at least ``--success`` (default: the t
 80 % otherwise) and its mean peak force and max torque ratio are within 2x and 1.2x the script's (issue 9's
 bounds, :func:`summarize_runs.verdict`). ``--env-kwargs`` adds env kwargs to every validation episode (the
 checkpoints' and the script's alike), e.g. a training-time hinge friction range of the door, so that validation
-samples the training distribution and not only its stiffness values. Prints, per checkpoint step, how many runs
-pass, and writes every row to ``--out`` (CSV).
+samples the training distribution and not only its stiffness values; a JSON *list* of objects gives several
+validation settings (e.g. the button's training travels, ``[{}, {"travel": 0.01}]``): every value is validated
+under each (CSV column ``setting``), and a checkpoint passes only if it passes every value under every setting.
+Prints, per checkpoint step, how many runs pass, and writes every row to ``--out`` (CSV).
 
 ``--select`` applies the stopping rule and writes ``<run>/selected.json``, which ``summarize_runs.py`` and
 ``export_models.py`` then use as the run's reported model (:func:`summarize_runs.reported_model`). The rule
@@ -90,27 +92,33 @@ def select(rows: list[dict], rule: str = "success-first") -> dict:
             "values": len(group), "min_success": min(success), "margin": min(margin(r) for r in group)}
 
 
-def validation_rows(runs: list[Path], common: list[str], need: float) -> list[dict]:
-    """Every checkpoint of every run beside the scripted moving goal at each validation value (one row each)."""
+def validation_rows(runs: list[Path], common: list[str], need: float,
+                    settings: list[dict] | None = None) -> list[dict]:
+    """Every checkpoint of every run beside the scripted moving goal at each validation value (one row each),
+    under each of ``settings`` (env kwargs; None: the plain env, and the rows have no ``setting`` column)."""
     import evaluate_policy
     import summarize_runs
 
     first = candidates(runs[0])[0][1]
-    scripted = {r["stiffness"]: r for r in evaluate_policy.main(["--model", str(first), *common,
-                                                                 "--policies", "moving-goal"])
-                if r["policy"] == "moving-goal"}
     rows = []
-    for run in runs:
-        for step, model in candidates(run):
-            for r in evaluate_policy.main(["--model", str(model), *common, "--policies", ""]):
-                s = scripted[r["stiffness"]]
-                ok = all(summarize_runs.verdict(r, s, need))
-                rows.append({"run": run.name, "step": step, "model": str(model.relative_to(run)),
-                             "stiffness": r["stiffness"], "success_rate": r["success_rate"],
-                             "mean_peak_force": r["mean_peak_force"], "max_torque_ratio": r["max_torque_ratio"],
-                             "scripted_mean_peak_force": s["mean_peak_force"],
-                             "scripted_max_torque_ratio": s["max_torque_ratio"],
-                             "mean_time_to_success": r["mean_time_to_success"], "passes": ok})
+    for setting in settings if settings is not None else [None]:
+        extra = ["--env-kwargs", json.dumps(setting)] if setting else []
+        label = {} if setting is None else {"setting": json.dumps(setting, sort_keys=True)}
+        scripted = {r["stiffness"]: r for r in evaluate_policy.main(["--model", str(first), *common, *extra,
+                                                                     "--policies", "moving-goal"])
+                    if r["policy"] == "moving-goal"}
+        for run in runs:
+            for step, model in candidates(run):
+                for r in evaluate_policy.main(["--model", str(model), *common, *extra, "--policies", ""]):
+                    s = scripted[r["stiffness"]]
+                    ok = all(summarize_runs.verdict(r, s, need))
+                    rows.append({"run": run.name, "step": step, "model": str(model.relative_to(run)), **label,
+                                 "stiffness": r["stiffness"], "success_rate": r["success_rate"],
+                                 "mean_peak_force": r["mean_peak_force"], "max_torque_ratio": r["max_torque_ratio"],
+                                 "scripted_mean_peak_force": s["mean_peak_force"],
+                                 "scripted_max_torque_ratio": s["max_torque_ratio"],
+                                 "mean_time_to_success": r["mean_time_to_success"], "passes": ok})
+    rows.sort(key=lambda r: (r["run"], r["step"]))  # one run's checkpoints together, settings in order
     return rows
 
 
@@ -132,12 +140,38 @@ def earlier_rows(csv_file: Path, runs: list[Path], values: str, need: float) -> 
         r["passes"] = all(summarize_runs.verdict(r, script, need))
         r.pop("selected", None)
     wanted = sorted(float(v) for v in values.split(","))
+    settings = sorted({r.get("setting") for r in rows}, key=str)  # [None] for a table of one setting
     for run in runs:
         for step, _ in candidates(run):
-            got = sorted(r["stiffness"] for r in rows if r["run"] == run.name and r["step"] == step)
-            if got != wanted:
-                raise SystemExit(f"--rows-from {csv_file}: {run.name} step {step} has values {got}, not {wanted}")
+            for setting in settings:
+                got = sorted(r["stiffness"] for r in rows if r["run"] == run.name and r["step"] == step
+                             and r.get("setting") == setting)
+                if got != wanted:
+                    where = f" (setting {setting})" if setting is not None else ""
+                    raise SystemExit(f"--rows-from {csv_file}: {run.name} step {step}{where} has values {got}, "
+                                     f"not {wanted}")
     return [r for r in rows if r["run"] in {run.name for run in runs}]
+
+
+def parse_settings(text: str | None) -> tuple[dict, list[dict] | None]:
+    """``--env-kwargs``: (kwargs for every episode, None) for a JSON object, ({}, the settings) for a non-empty
+    list of objects (each checked as an object, :func:`evaluate_policy.parse_env_kwargs`); SystemExit otherwise."""
+    import evaluate_policy
+
+    if not text:
+        return {}, None
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+    if not isinstance(value, list):
+        return evaluate_policy.parse_env_kwargs(text), None
+    if not value or not all(isinstance(item, dict) for item in value):
+        raise SystemExit("--env-kwargs: a list must hold one or more JSON objects (validation settings)")
+    settings = [evaluate_policy.parse_env_kwargs(json.dumps(item)) for item in value]
+    if len({json.dumps(item, sort_keys=True) for item in settings}) != len(settings):
+        raise SystemExit("--env-kwargs: the validation settings repeat")
+    return {}, settings
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -156,7 +190,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                    help="re-apply the rule to the rows of an earlier --out file of these runs instead of evaluating")
     p.add_argument("--env-kwargs", default=None, metavar="JSON",
                    help="extra env kwargs for every validation episode, e.g. a training friction range "
-                        "'{\"friction\": [0, 12]}' (default: the plain registered env)")
+                        "'{\"friction\": [0, 12]}' (default: the plain registered env); a list of objects gives "
+                        "several validation settings, e.g. '[{}, {\"travel\": 0.01}]', each checkpoint validated "
+                        "under all")
     p.add_argument("--out", required=True, help="CSV file to write")
     args = p.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -171,10 +207,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     if out.is_dir():
         raise SystemExit(f"--out {out} is a directory")
     common = ["--stiffness-values", args.values, "--episodes", str(args.episodes), "--seed", str(args.seed)]
-    env_kwargs = evaluate_policy.parse_env_kwargs(args.env_kwargs) if args.env_kwargs else {}  # --values: stiffness
+    env_kwargs, settings = parse_settings(args.env_kwargs)
+    if args.env_kwargs and args.rows_from is not None:
+        raise SystemExit("--env-kwargs is for evaluating; --rows-from re-judges rows already evaluated")
     if env_kwargs:
-        if args.rows_from is not None:
-            raise SystemExit("--env-kwargs is for evaluating; --rows-from re-judges rows already evaluated")
         common += ["--env-kwargs", json.dumps(env_kwargs)]
     first = candidates(runs[0])[0][1]
     env_id = evaluate_policy.model_run_config(str(first)).get("env", "ButtonPress-v0")
@@ -183,7 +219,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     if args.rows_from is not None:
         rows = earlier_rows(Path(args.rows_from), runs, args.values, need)
     else:
-        rows = validation_rows(runs, common, need)
+        rows = validation_rows(runs, common, need, settings)
     chosen = {}
     for run in runs:
         choice = select([r for r in rows if r["run"] == run.name], args.rule)
@@ -191,7 +227,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         if args.select:
             record = {**choice, "rule": RULES[args.rule],
                       "validation": {"seed": args.seed, "episodes": args.episodes, "values": args.values,
-                                     "success_needed": need, **({"env_kwargs": env_kwargs} if env_kwargs else {})}}
+                                     "success_needed": need, **({"env_kwargs": env_kwargs} if env_kwargs else {}),
+                                     **({"settings": settings} if settings is not None else {})}}
             (run / SELECTED_FILE).write_text(json.dumps(record, indent=2) + "\n")
     for r in rows:
         r["selected"] = chosen[r["run"]]["step"] == r["step"]
@@ -205,7 +242,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         by_step.setdefault(key, {}).setdefault(r["run"], True)
         by_step[key][r["run"]] &= bool(r["passes"])
     print(f"validation: seeds {args.seed}..{args.seed + args.episodes - 1}, stiffness {args.values}, "
-          f"success >= {need:g}")
+          f"success >= {need:g}" + (f", settings {json.dumps(settings)}" if settings is not None else ""))
     for step in sorted(by_step):
         passed = sorted(run for run, ok in by_step[step].items() if ok)
         print(f"~{step / 1e6:.2f} M env steps: {len(passed)}/{len(by_step[step])} runs pass ({', '.join(passed)})")

@@ -231,3 +231,55 @@ def test_env_kwargs_reach_every_validation_episode_and_the_record(tmp_path, monk
         validate_checkpoints.main([*args, "--env-kwargs", json.dumps(friction), "--rows-from", str(tmp_path / "v.csv"),
                                    "--out", str(tmp_path / "x.csv")])
     assert not calls  # refused before any episode
+
+
+def test_a_list_of_settings_validates_every_value_under_each_and_selects_on_all(tmp_path, monkeypatch):
+    """--env-kwargs '[{}, {"travel": 0.01}]' (the button's training travels): the script and every checkpoint run
+    under each setting, the rows say which, and a checkpoint that fails one setting is not chosen over one that
+    passes both; --rows-from re-judges such a table and finds a missing setting's rows."""
+    import evaluate_policy
+
+    run = tmp_path / "ButtonPress-v0_goal_delta_s0"
+    (run / "checkpoints").mkdir(parents=True)
+    for step in (100, 200):
+        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    calls = []
+
+    def fake_main(argv):
+        calls.append(argv)
+        travel = json.loads(argv[argv.index("--env-kwargs") + 1])["travel"] if "--env-kwargs" in argv else 0.005
+        if argv[argv.index("--policies") + 1]:
+            return [{"policy": "moving-goal", "stiffness": 800.0, "success_rate": 1.0, "mean_peak_force": 5.0,
+                     "max_torque_ratio": 0.9, "mean_time_to_success": 2.0}]
+        early = "ppo_100_" in argv[argv.index("--model") + 1]  # the gentle early checkpoint stalls at 10 mm
+        success = 0.0 if early and travel == 0.01 else 1.0
+        return [{"policy": "ppo", "stiffness": 800.0, "success_rate": success,
+                 "mean_peak_force": 3.0 if early else 4.0, "max_torque_ratio": 0.8 if early else 0.9,
+                 "mean_time_to_success": 2.0}]
+
+    monkeypatch.setattr(evaluate_policy, "main", fake_main)
+    monkeypatch.setattr(evaluate_policy, "model_run_config", lambda model: {"env": "ButtonPress-v0"})
+    args = ["--runs", str(tmp_path), "--glob", "ButtonPress-*", "--values", "800", "--episodes", "2", "--select"]
+    settings = [{}, {"travel": 0.01}]
+    rows = validate_checkpoints.main([*args, "--env-kwargs", json.dumps(settings), "--out", str(tmp_path / "v.csv")])
+    assert len(calls) == 6  # per setting: the script, then both checkpoints
+    assert sorted(r["setting"] for r in rows) == ["{\"travel\": 0.01}"] * 2 + ["{}"] * 2
+    record = json.loads((run / "selected.json").read_text())
+    assert record["step"] == 200 and record["passes_every_value"] and record["values"] == 2
+    assert record["validation"]["settings"] == settings
+    # one setting alone: the early checkpoint (larger margin) wins, as before
+    validate_checkpoints.main([*args, "--out", str(tmp_path / "one.csv")])
+    assert json.loads((run / "selected.json").read_text())["step"] == 100
+    calls.clear()
+    again = validate_checkpoints.main([*args, "--rows-from", str(tmp_path / "v.csv"), "--out", str(tmp_path / "r.csv")])
+    assert not calls and [r["selected"] for r in again] == [r["selected"] for r in rows]
+    assert json.loads((run / "selected.json").read_text())["step"] == 200
+    with open(tmp_path / "v.csv") as fh:
+        lines = fh.read().splitlines()
+    (tmp_path / "cut.csv").write_text("\n".join(lines[:-1]) + "\n")  # the 200 step's 10 mm row missing
+    with pytest.raises(SystemExit, match="setting"):
+        validate_checkpoints.main([*args, "--rows-from", str(tmp_path / "cut.csv"), "--out", str(tmp_path / "x.csv")])
+    for bad in ("[]", "[{}, {}]", '[{"stiffness": 5}]', '[{"travel": 0.01}, 3]'):
+        with pytest.raises(SystemExit, match="env-kwargs"):
+            validate_checkpoints.main([*args, "--env-kwargs", bad, "--out", str(tmp_path / "x.csv")])
+    assert not calls
