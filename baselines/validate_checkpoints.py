@@ -218,6 +218,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         env_id, summarize_runs.DEFAULT_TARGET_SUCCESS)
     if args.rows_from is not None:
         rows = earlier_rows(Path(args.rows_from), runs, args.values, need)
+        if any("setting" in r for r in rows):  # a table of several settings: record them as evaluating would
+            settings = [json.loads(text) for text in dict.fromkeys(r["setting"] for r in rows)]
     else:
         rows = validation_rows(runs, common, need, settings)
     chosen = {}

@@ -273,7 +273,8 @@ def test_a_list_of_settings_validates_every_value_under_each_and_selects_on_all(
     calls.clear()
     again = validate_checkpoints.main([*args, "--rows-from", str(tmp_path / "v.csv"), "--out", str(tmp_path / "r.csv")])
     assert not calls and [r["selected"] for r in again] == [r["selected"] for r in rows]
-    assert json.loads((run / "selected.json").read_text())["step"] == 200
+    record = json.loads((run / "selected.json").read_text())
+    assert record["step"] == 200 and sorted(record["validation"]["settings"], key=len) == settings
     with open(tmp_path / "v.csv") as fh:
         lines = fh.read().splitlines()
     (tmp_path / "cut.csv").write_text("\n".join(lines[:-1]) + "\n")  # the 200 step's 10 mm row missing
