@@ -247,7 +247,10 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
 
 
 # -- the BC anchor (warm_start.anchor_callback, config key bc_anchor) ----------------------------------------------
-ANCHORED = {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 2}, "bc_anchor": {"steps": 5}}
+# the anchor's effect on its own: without the config's training cost wrappers (the button's torque_cost reshapes
+# the reward PPO follows, and with it how far PPO drifts from the clone in 512 steps)
+ANCHORED = {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 2}, "bc_anchor": {"steps": 5}, "torque_cost": None,
+            "force_cost": None}
 
 
 def _anchor_run(tmp_path, name: str, extra: dict | None = None, steps: int = 512):
