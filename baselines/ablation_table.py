@@ -36,6 +36,9 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "torquecost95": "the final recipe, trained before the matrix (pilot: seeds 2, 4; then fresh seeds 10-13), "
                     "stopping rule",
     "peak30": "no torque_cost wrapper (the previous matrix's peak-cost recipe: force 10, torque 30), stopping rule",
+    "onetravel": "the stopping rule validating at the default 5 mm travel only (before the two-travel rule): the "
+                 "seeds whose choice it changed",
+    "freshseeds": "none: fresh seeds 14-17, trained, validated (two travels) and tested after the rule change",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",
@@ -46,7 +49,7 @@ from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # no
 
 FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
     "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; torque_cost above 0.95; gamma 0.995, "
-                      "travels 5/7.5/10 mm), stopping rule",
+                      "travels 5/7.5/10 mm), stopping rule validated at travels 5 and 10 mm",
     "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
     "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 

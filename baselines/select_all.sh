@@ -3,7 +3,8 @@
 # task x action mode, on validation seeds 2000... at stiffness values inside each task's training range (matrix.json),
 # writing <run>/selected.json (the reported model of each run, read by summarize_runs.py and export_models.py) and
 # baselines/results/validation/<ENV>_<MODE>.csv. Never looks at the held-out test (seeds 1000..., values outside the
-# range). Two tasks x modes at a time (one per core). About 45 min on 2 cores for the 34 runs.
+# range). Two tasks x modes at a time (one per core). About 1 h on 2 cores for the 34 runs (the button's 16 under two
+# travels, ~2-3 min each).
 # Usage: bash baselines/select_all.sh [RUNS_DIR]      PYTHON picks the interpreter (default .venv/bin/python)
 set -euo pipefail
 cd "$(dirname "$0")/.."
