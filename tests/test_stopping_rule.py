@@ -197,15 +197,21 @@ def test_held_out_keeps_one_scripted_block_per_task_and_mode_whatever_the_cache_
     assert [r["seed"] for r in rows if r["policy"] == "ppo"] == [0, 1]
 
 
+def _two_checkpoint_run(tmp_path, name: str):
+    """A run folder with (empty) checkpoints at steps 100 and 200, for tests that fake the evaluation."""
+    run = tmp_path / name
+    (run / "checkpoints").mkdir(parents=True)
+    for step in (100, 200):
+        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    return run
+
+
 def test_env_kwargs_reach_every_validation_episode_and_the_record(tmp_path, monkeypatch):
     """--env-kwargs (e.g. the door's training friction range): the script's and every checkpoint's validation
     episodes get them, selected.json records them; bad values are refused before any episode."""
     import evaluate_policy
 
-    run = tmp_path / "DoorOpen-v0_goal_delta_s0"
-    (run / "checkpoints").mkdir(parents=True)
-    for step in (100, 200):
-        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    run = _two_checkpoint_run(tmp_path, "DoorOpen-v0_goal_delta_s0")
     calls = []
 
     def fake_main(argv):
@@ -239,10 +245,7 @@ def test_a_list_of_settings_validates_every_value_under_each_and_selects_on_all(
     passes both; --rows-from re-judges such a table and finds a missing setting's rows."""
     import evaluate_policy
 
-    run = tmp_path / "ButtonPress-v0_goal_delta_s0"
-    (run / "checkpoints").mkdir(parents=True)
-    for step in (100, 200):
-        (run / "checkpoints" / f"ppo_{step}_steps.zip").write_bytes(b"")
+    run = _two_checkpoint_run(tmp_path, "ButtonPress-v0_goal_delta_s0")
     calls = []
 
     def fake_main(argv):
