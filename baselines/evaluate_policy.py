@@ -159,16 +159,25 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def parse_env_kwargs(text: str, param: str = "stiffness") -> dict[str, Any]:
-    """``--env-kwargs`` checked: a JSON object that sets neither ``action_mode`` (the model's) nor ``param`` (the
-    values the evaluation sweeps); SystemExit otherwise, before any episode."""
+def decode_env_kwargs(text: str) -> Any:
+    """``--env-kwargs`` decoded from JSON; SystemExit if it is not JSON."""
     try:
-        extra = json.loads(text)
+        return json.loads(text)
     except ValueError as exc:
         raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+
+
+def check_env_kwargs(extra: Any, param: str = "stiffness") -> dict[str, Any]:
+    """Decoded ``--env-kwargs`` checked: an object that sets neither ``action_mode`` (the model's) nor ``param``
+    (the values the evaluation sweeps); SystemExit otherwise, before any episode."""
     if not isinstance(extra, dict) or "action_mode" in extra or param in extra:
         raise SystemExit(f"--env-kwargs must be a JSON object without action_mode and {param}")
     return extra
+
+
+def parse_env_kwargs(text: str, param: str = "stiffness") -> dict[str, Any]:
+    """``--env-kwargs`` decoded and checked (:func:`check_env_kwargs`)."""
+    return check_env_kwargs(decode_env_kwargs(text), param)
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:

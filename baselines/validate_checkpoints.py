@@ -155,20 +155,17 @@ def earlier_rows(csv_file: Path, runs: list[Path], values: str, need: float) -> 
 
 def parse_settings(text: str | None) -> tuple[dict, list[dict] | None]:
     """``--env-kwargs``: (kwargs for every episode, None) for a JSON object, ({}, the settings) for a non-empty
-    list of objects (each checked as an object, :func:`evaluate_policy.parse_env_kwargs`); SystemExit otherwise."""
+    list of objects (each checked as an object, :func:`evaluate_policy.check_env_kwargs`); SystemExit otherwise."""
     import evaluate_policy
 
     if not text:
         return {}, None
-    try:
-        value = json.loads(text)
-    except ValueError as exc:
-        raise SystemExit(f"--env-kwargs: not JSON: {exc}") from None
+    value = evaluate_policy.decode_env_kwargs(text)
     if not isinstance(value, list):
-        return evaluate_policy.parse_env_kwargs(text), None
+        return evaluate_policy.check_env_kwargs(value), None
     if not value or not all(isinstance(item, dict) for item in value):
         raise SystemExit("--env-kwargs: a list must hold one or more JSON objects (validation settings)")
-    settings = [evaluate_policy.parse_env_kwargs(json.dumps(item)) for item in value]
+    settings = [evaluate_policy.check_env_kwargs(item) for item in value]
     if len({json.dumps(item, sort_keys=True) for item in settings}) != len(settings):
         raise SystemExit("--env-kwargs: the validation settings repeat")
     return {}, settings
