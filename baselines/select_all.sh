@@ -15,9 +15,8 @@ declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v
 declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=10)
 # task: validation settings (env kwargs; every value under each): the button at its shortest and longest training
 # travel (5 and 10 mm, configs' rank_env_kwargs), so that a checkpoint that cannot yet press the stiffest training
-# button (800 N/m x 10 mm = 8 N) is not chosen; the door with and without its training envs' tighter goal cap
-# (max_goal_offset 0.05 m, configs' rank_env_kwargs: a door that needs the orientation lead); knob: the plain env
-declare -A SETTINGS=([ButtonPress-v0]='[{}, {"travel": 0.01}]' [DoorOpen-v0]='[{}, {"max_goal_offset": 0.05}]')
+# button (800 N/m x 10 mm = 8 N) is not chosen; knob and door: the plain env
+declare -A SETTINGS=([ButtonPress-v0]='[{}, {"travel": 0.01}]')
 mkdir -p baselines/results/validation
 jobs_running() { jobs -rp | wc -l; }
 pids=()
