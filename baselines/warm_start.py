@@ -1,8 +1,10 @@
 """A behaviour-cloning warm start for PPO from a scripted policy (issue 9's demonstration lever).
 
 Training-time only: the demonstrations come from the *training* env (the same kwargs PPO trains on: its
-stiffness range, its reward), labelled by a scripted policy of the package (``moving-goal`` for the button,
-the grasping scripts for knob and door), which reads only the observation and the robot's own
+stiffness range, its reward; a config's ``warm_start.env_kwargs`` can widen them for the demonstrations alone,
+e.g. stiffer doors than PPO trains on, so that the clone sees states PPO's range never reaches), labelled by a
+scripted policy of the package (``moving-goal`` for the button, the grasping scripts for knob and door), which
+reads only the observation and the robot's own
 ``info["max_torque_ratio"]``, never a hidden property. Nothing here changes the env that
 ``evaluate_policy.py`` evaluates (the plain registered id).
 
@@ -45,6 +47,7 @@ DEFAULTS: dict[str, Any] = {
     "batch_size": 256,
     "learning_rate": 1e-3,
     "value_coef": 0.5,
+    "env_kwargs": {},  # extra env kwargs of the demonstration and DAgger envs only, on top of the training ones
 }
 KEYS = frozenset(DEFAULTS)
 DEMOS_FILE = "demonstrations.npz"  # in the run folder: every labelled step of the warm start
@@ -70,6 +73,8 @@ def settings(config: dict[str, Any] | bool) -> dict[str, Any]:
             raise SystemExit(f"warm_start: {key} must be an integer >= 0, got {out[key]!r}")
     if out["episodes"] < 1 or out["batch_size"] < 1:
         raise SystemExit("warm_start: episodes and batch_size must be >= 1")
+    if not isinstance(out["env_kwargs"], dict) or not all(isinstance(k, str) for k in out["env_kwargs"]):
+        raise SystemExit(f"warm_start: env_kwargs must be an object of env kwargs, got {out['env_kwargs']!r}")
     return out
 
 
@@ -172,7 +177,8 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
 
     ``venv``: the training VecEnv (a VecNormalize whose statistics are initialised here, or a plain VecEnv).
     ``rank_kwargs``: the training envs' own extra kwargs (``rank_env_kwargs``); episode i is run in an env with
-    ``rank_kwargs[i % len]``, so the demonstrations cover what PPO trains on. ``wrap``: the training envs'
+    ``rank_kwargs[i % len]``, so the demonstrations cover what PPO trains on, and the warm start's own
+    ``env_kwargs`` on top (demonstration and DAgger envs only; PPO's envs never get them). ``wrap``: the training envs'
     reward wrappers (``baselines/wrappers.py``), applied to the demonstration envs too (their rewards train the
     value head)."""
     import gymnasium
@@ -186,7 +192,7 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
-    variants = [{**env_kwargs, **extra} for extra in (rank_kwargs or [{}])]
+    variants = [{**env_kwargs, **extra, **cfg["env_kwargs"]} for extra in (rank_kwargs or [{}])]
     envs = [gymnasium.make(env_id.split(":")[-1], **kw) for kw in variants]
     if wrap is not None:
         envs = [wrap(e) for e in envs]

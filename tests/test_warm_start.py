@@ -37,7 +37,8 @@ def test_settings_are_checked():
     assert warm_start.settings(True) == warm_start.DEFAULTS
     assert warm_start.settings({"episodes": 5})["episodes"] == 5
     for bad, match in (({"episode": 5}, "unknown keys"), ({"episodes": 0}, ">= 1"), ({"epochs": 1.5}, "integer"),
-                       ({"dagger_rounds": True}, "integer"), ({"noise": 2.0}, "noise"), ({"noise": "x"}, "noise")):
+                       ({"dagger_rounds": True}, "integer"), ({"noise": 2.0}, "noise"), ({"noise": "x"}, "noise"),
+                       ({"env_kwargs": [0.01]}, "env_kwargs")):
         with pytest.raises(SystemExit, match=match):
             warm_start.settings(bad)
 
@@ -213,6 +214,9 @@ def test_torque_ratio_cost_charges_the_steps_torque_ratio_on_top_of_the_force_co
 
 
 def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_path):
+    """rank_env_kwargs and the cost wrappers reach the training envs; the warm start's own env_kwargs reach its
+    demonstration envs only (15 mm buttons: the demonstrations press deeper than any training env's travel, and
+    the training envs keep their 5 and 10 mm)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     seen = {}
@@ -230,14 +234,19 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
     final = train_ppo.main(
         ["--env", "ButtonPress-v0", "--total-timesteps", "1500", "--n-envs", "4", "--out", str(out), "--eval-freq",
          "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override", json.dumps(
-             {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 1, "noise": 0.0},
+             {**PPO_SMALL, "warm_start": {"episodes": 2, "epochs": 1, "noise": 0.0, "env_kwargs": {"travel": 0.015}},
               "rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.01}],
               "force_cost": {"threshold": 0.5, "scale": 2.0, "weight": 1.0},
               "torque_cost": {"threshold": 0.9, "scale": 0.1, "weight": 1.0}})], callbacks=[Look()])
     assert seen["travel"] == [0.005, 0.01, 0.005, 0.01] and seen["wrapped"] == [True] * 4
     assert seen["torque"] == [True] * 4
     record = json.loads((out / "warm_start.json").read_text())
-    assert record["rounds"][0]["episodes"] == 2  # one demonstration in each travel variant
+    assert record["rounds"][0]["episodes"] == 2  # one demonstration in each travel variant, both at 15 mm
+    assert record["rounds"][0]["success"] == 1.0 and record["settings"]["env_kwargs"] == {"travel": 0.015}
+    from impedance_gym.tasks.button import BUTTON_OBS
+
+    demo_travel = np.load(out / warm_start.DEMOS_FILE)["obs"][:, BUTTON_OBS["button_travel"]]
+    assert demo_travel.max() >= 0.95 * 0.015 > 0.01
     config = json.loads((out / "run_config.json").read_text())
     assert config["rank_env_kwargs"][1] == {"travel": 0.01} and config["force_cost"]["weight"] == 1.0
     assert config["torque_cost"]["threshold"] == 0.9
