@@ -67,6 +67,31 @@ def env_kwargs_for(action_mode: str, stiffness: tuple[float, float] | None, extr
     return kwargs
 
 
+def check_env_variants(env_id: str, env_kwargs: dict, rank_kwargs: list | None, warm: dict | bool | None) -> None:
+    """Build (and close) the env of every kwargs variant the run will use -- each ``rank_env_kwargs`` entry, and
+    with the warm start's own ``env_kwargs`` on top -- so a wrong kwarg stops the run with a clear message before
+    its folder is written or any env step is taken."""
+    import gymnasium
+
+    import impedance_gym  # noqa: F401
+
+    if rank_kwargs is not None and (not isinstance(rank_kwargs, list) or
+                                    not all(isinstance(k, dict) for k in rank_kwargs)):
+        raise SystemExit(f"rank_env_kwargs must be a list of objects, got {rank_kwargs!r}")
+    variants = [{**env_kwargs, **extra} for extra in (rank_kwargs or [{}])]
+    if warm:
+        from warm_start import settings
+
+        extra = settings(warm)["env_kwargs"]
+        if extra:
+            variants += [{**kw, **extra} for kw in variants]
+    for kwargs in variants:
+        try:
+            gymnasium.make(env_id.split(":")[-1], **kwargs).close()
+        except (TypeError, ValueError) as err:
+            raise SystemExit(f"{env_id} does not take the env kwargs {kwargs}: {err}") from None
+
+
 def _write_json(path: Path, data: dict) -> None:
     """Write ``data`` to ``path`` atomically (a reader sees the old or the new file, never half of one)."""
     tmp = path.with_name(f".{path.name}.tmp")
@@ -378,6 +403,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         anchor_settings(run["bc_anchor"])
         if not run.get("warm_start"):
             raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
+
+    check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
 
     out = Path(args.out)
     final = out / "final_model.zip"

@@ -255,6 +255,19 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
     assert rows[0]["policy"] == "ppo"
 
 
+@pytest.mark.parametrize("override, match", [
+    ({"warm_start": {"episodes": 1, "env_kwargs": {"bogus": 1}}}, "bogus"),
+    ({"rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.5}]}, "travel"),
+    ({"rank_env_kwargs": {"travel": 0.005}}, "list of objects"),
+])
+def test_a_wrong_env_kwarg_of_any_variant_stops_the_run_before_its_folder_is_written(tmp_path, override, match):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit, match=match):
+        train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "500", "--n-envs", "2", "--out", str(out),
+                        "--verbose", "0", "--override", json.dumps({**PPO_SMALL, **override})])
+    assert not out.exists()
+
+
 # -- the BC anchor (warm_start.anchor_callback, config key bc_anchor) ----------------------------------------------
 # the anchor's effect on its own: without the config's training cost wrappers (the button's torque_cost reshapes
 # the reward PPO follows, and with it how far PPO drifts from the clone in 512 steps)
