@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "bc_anchor")
+            "torque_cost", "action_cost", "bc_anchor")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -404,6 +404,11 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if not run.get("warm_start"):
             raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
 
+    from wrappers import check_force_cost
+
+    for key in ("force_cost", "torque_cost", "action_cost"):  # the training cost wrappers' settings, checked early
+        if run.get(key):
+            check_force_cost(run[key], key)
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
 
     out = Path(args.out)
@@ -414,6 +419,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 "warm_start": run.get("warm_start"), "rank_env_kwargs": run.get("rank_env_kwargs"),
                 "force_cost": run.get("force_cost"), **({"torque_cost": run["torque_cost"]}
                                                          if run.get("torque_cost") else {}),
+                **({"action_cost": run["action_cost"]} if run.get("action_cost") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
                 "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
@@ -459,8 +465,9 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
 
         force_cost = check_force_cost(run["force_cost"]) if run.get("force_cost") else None
         torque_cost = check_force_cost(run["torque_cost"], "torque_cost") if run.get("torque_cost") else None
+        action_cost = check_force_cost(run["action_cost"], "action_cost") if run.get("action_cost") else None
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
-        wrap = training_wrapper(force_cost, torque_cost)
+        wrap = training_wrapper(force_cost, torque_cost, action_cost)
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -469,7 +476,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         else:
             env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
                                monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
-                               wrapper_class=wrap if force_cost or torque_cost else None)
+                               wrapper_class=wrap if force_cost or torque_cost or action_cost else None)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])

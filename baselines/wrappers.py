@@ -13,6 +13,13 @@ step, ``sim.step_torque_ratio``), ``reward -= weight * min(1, max(0, ratio - thr
 ``info["reward_torque_ratio"]``; config key ``"torque_cost"``. The env's own ``torque_penalty`` starts charging at
 ratio 1; this one can start below it, for tasks whose scripted policy runs well below the peaks (the door's turns
 at 0.85, so issue 9's bound of 1.2x the script's is 1.02).
+
+``ActionChangeCost``: the same bounded form on how much the goal part of the action (its first six elements: the
+goal's translation and rotation increments, or targets in ``goal_absolute``) changes from one step to the next, the
+largest element of ``|a_t - a_(t-1)|`` (the action before an episode's first is 0: the goal at rest), in
+``info["reward_action_change"]``; config key ``"action_cost"``. An abrupt reversal of the goal loads the arm for a
+step: the button's learned release right after the ``pressed`` latch (z from -0.05 to +0.55 in one step) is a
+one-step torque spike that a per-step torque cost charges at most once.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
+import numpy as np
 
 KEYS = ("threshold", "scale", "weight")
 
@@ -40,7 +48,7 @@ def check_force_cost(config: dict[str, Any], name: str = "force_cost") -> dict[s
 
 class _BoundedCost(gymnasium.Wrapper):
     """Subtract ``weight * min(1, max(0, x - threshold) / scale)`` from the reward, x the step's ``QUANTITY`` of the
-    env's simulation, and report the cost in ``info[INFO_KEY]``."""
+    env's simulation (``value``), and report the cost in ``info[INFO_KEY]``."""
 
     QUANTITY = ""
     INFO_KEY = ""
@@ -49,9 +57,12 @@ class _BoundedCost(gymnasium.Wrapper):
         super().__init__(env)
         self.threshold, self.scale, self.weight = float(threshold), float(scale), float(weight)
 
+    def value(self, action) -> float:
+        return float(getattr(self.env.unwrapped.sim, self.QUANTITY))
+
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        value = float(getattr(self.env.unwrapped.sim, self.QUANTITY))
+        value = self.value(action)
         cost = self.weight * min(1.0, max(0.0, value - self.threshold) / self.scale)
         info[self.INFO_KEY] = cost
         return obs, float(reward) - cost, terminated, truncated, info
@@ -71,7 +82,29 @@ class TorqueRatioCost(_BoundedCost):
     INFO_KEY = "reward_torque_ratio"
 
 
-def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None):
+class ActionChangeCost(_BoundedCost):
+    """A bounded cost on the step-to-step change of the action's goal part (see the module docstring)."""
+
+    INFO_KEY = "reward_action_change"
+    GOAL_PART = 6
+
+    def __init__(self, env: gymnasium.Env, threshold: float, scale: float, weight: float) -> None:
+        super().__init__(env, threshold, scale, weight)
+        self._previous = np.zeros(self.GOAL_PART)
+
+    def reset(self, **kwargs):
+        self._previous = np.zeros(self.GOAL_PART)
+        return self.env.reset(**kwargs)
+
+    def value(self, action) -> float:
+        goal = np.clip(np.asarray(action, dtype=float)[: self.GOAL_PART], -1.0, 1.0)
+        change = float(np.max(np.abs(goal - self._previous)))
+        self._previous = goal
+        return change
+
+
+def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None,
+                     action_cost: dict[str, float] | None = None):  # fmt: skip
     """One function that wraps a training env in the configured cost wrappers (identity when none is set)."""
 
     def wrap(env: gymnasium.Env) -> gymnasium.Env:
@@ -79,6 +112,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
             env = ContactForceCost(env, **force_cost)
         if torque_cost:
             env = TorqueRatioCost(env, **torque_cost)
+        if action_cost:
+            env = ActionChangeCost(env, **action_cost)
         return env
 
     return wrap

@@ -255,6 +255,37 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
     assert rows[0]["policy"] == "ppo"
 
 
+def test_action_change_cost_charges_the_step_to_step_change_of_the_goal_part(tmp_path):
+    """The cost is weight * min(1, max(0, d - threshold) / scale), d the largest change of the action's first six
+    elements from the step before (0 before an episode's first step, again after a reset); the reward is the plain
+    env's less it, on the same actions."""
+    import wrappers
+
+    actions = [np.zeros(6), np.r_[0, 0, 0.5, 0, 0, 0], np.r_[0, 0, 0.5, 0, 0, 0], np.r_[0, 0, -0.5, 0, 0.3, 0],
+               np.r_[0, 0, -0.5, 0, 0.3, 0] * 3]  # the last one is clipped to [-1, 1] first
+    changes = [0.0, 0.5, 0.0, 1.0, 0.6]  # last: z clipped from -1.5 to -1 (0.5), rotation 0.3 -> 0.9 (0.6)
+    env = wrappers.ActionChangeCost(gymnasium.make("ButtonPress-v0", stiffness=400.0), threshold=0.2, scale=0.5,
+                                    weight=3.0)
+    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+    try:
+        for episode in range(2):  # the second episode starts again from a goal at rest
+            env.reset(seed=5 + episode), plain.reset(seed=5 + episode)
+            for action, change in zip(actions, changes, strict=True):
+                _, reward, *_, info = env.step(action)
+                _, plain_reward, *_ = plain.step(action)
+                cost = 3.0 * min(1.0, max(0.0, change - 0.2) / 0.5)
+                assert info["reward_action_change"] == pytest.approx(cost, abs=1e-12)
+                assert reward == pytest.approx(plain_reward - cost, abs=1e-12)
+    finally:
+        env.close()
+        plain.close()
+    assert {"action_cost"} <= set(train_ppo.RUN_KEYS)
+    with pytest.raises(SystemExit, match="action_cost"):
+        train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "500", "--out", str(tmp_path / "run"),
+                        "--override", json.dumps({"action_cost": {"threshold": 0.2}})])
+    assert not (tmp_path / "run").exists()  # refused before the run folder is written
+
+
 @pytest.mark.parametrize("override, match", [
     ({"warm_start": {"episodes": 1, "env_kwargs": {"bogus": 1}}}, "bogus"),
     ({"rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.5}]}, "travel"),
