@@ -19,7 +19,8 @@ goal's translation and rotation increments, or targets in ``goal_absolute``) cha
 largest element of ``|a_t - a_(t-1)|`` (the action before an episode's first is 0: the goal at rest), in
 ``info["reward_action_change"]``; config key ``"action_cost"``. An abrupt reversal of the goal loads the arm for a
 step: the button's learned release right after the ``pressed`` latch (z from -0.05 to +0.55 in one step) is a
-one-step torque spike that a per-step torque cost charges at most once.
+one-step torque spike that a per-step torque cost charges at most once. No config uses it: piloted on the button,
+it made the policies keep pushing after the latch (baselines/README.md, *Issue 9's targets*).
 """
 
 from __future__ import annotations
