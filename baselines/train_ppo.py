@@ -406,9 +406,9 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
 
     from wrappers import check_force_cost
 
-    for key in ("force_cost", "torque_cost", "action_cost"):  # the training cost wrappers' settings, checked early
-        if run.get(key):
-            check_force_cost(run[key], key)
+    # the training-time reward wrappers' settings (baselines/wrappers.py), checked before the run folder is written
+    costs = {key: check_force_cost(run[key], key) for key in ("force_cost", "torque_cost", "action_cost")
+             if run.get(key)}
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
 
     out = Path(args.out)
@@ -461,13 +461,10 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
         monitor_kwargs = {"info_keywords": ("is_success",), "override_existing": state is None}
         rank_kwargs = run.get("rank_env_kwargs") or []
-        from wrappers import check_force_cost, training_wrapper
+        from wrappers import training_wrapper
 
-        force_cost = check_force_cost(run["force_cost"]) if run.get("force_cost") else None
-        torque_cost = check_force_cost(run["torque_cost"], "torque_cost") if run.get("torque_cost") else None
-        action_cost = check_force_cost(run["action_cost"], "action_cost") if run.get("action_cost") else None
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
-        wrap = training_wrapper(force_cost, torque_cost, action_cost)
+        wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"))
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -476,7 +473,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         else:
             env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
                                monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
-                               wrapper_class=wrap if force_cost or torque_cost or action_cost else None)
+                               wrapper_class=wrap if costs else None)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])
