@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "action_cost", "bc_anchor")
+            "torque_cost", "action_cost", "bc_anchor", "init_from")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -90,6 +90,39 @@ def check_env_variants(env_id: str, env_kwargs: dict, rank_kwargs: list | None, 
             gymnasium.make(env_id.split(":")[-1], **kwargs).close()
         except (TypeError, ValueError) as err:
             raise SystemExit(f"{env_id} does not take the env kwargs {kwargs}: {err}") from None
+
+
+def resolve_init_from(spec: str, env_id: str, action_mode: str, seed: int, normalize: bool) -> dict[str, Any]:
+    """Where a run that starts from a trained model (config key ``init_from``: a folder holding
+    ``final_model.zip``, and ``vecnormalize.pkl`` where the run normalises; ``{seed}`` is replaced by the run's
+    seed; relative to the repository root) takes its weights and statistics from, checked before the run folder
+    is written: the folder's files, its task and action mode (from its ``run_config.json``), and its env steps.
+    Loading the model or the ``.pkl`` runs code from them: give only folders you trust (this repository's)."""
+    import hashlib
+
+    if not isinstance(spec, str) or not spec:
+        raise SystemExit(f"init_from must be a folder (a string), got {spec!r}")
+    root = Path(__file__).resolve().parent.parent
+    folder = Path(spec.replace("{seed}", str(seed)))
+    folder = folder if folder.is_absolute() else root / folder
+    model = folder / "final_model.zip"
+    if not model.is_file():
+        raise SystemExit(f"init_from: no {model}")
+    stats = folder / VECNORMALIZE_FILE
+    if normalize and not stats.is_file():
+        raise SystemExit(f"init_from: the run normalises observations but {folder} has no {VECNORMALIZE_FILE}")
+    try:
+        trained = json.loads((folder / "run_config.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"init_from: cannot read {folder / 'run_config.json'} ({exc})") from None
+    if (trained.get("env"), trained.get("action_mode")) != (env_id, action_mode):
+        raise SystemExit(f"init_from: {folder} holds a {trained.get('env')} / {trained.get('action_mode')} model, "
+                         f"not {env_id} / {action_mode}")
+    steps = json.loads((folder / "selected.json").read_text())["step"] if (folder / "selected.json").is_file() \
+        else json.loads((folder / RUN_FILE).read_text())["num_timesteps"]
+    rel = os.path.relpath(folder, root) if folder.is_relative_to(root) else str(folder)
+    return {"folder": rel, "steps": int(steps), "sha256": hashlib.sha256(model.read_bytes()).hexdigest(),
+            "model": str(model), "vecnormalize": str(stats) if normalize else None}
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -410,6 +443,11 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
     costs = {key: check_force_cost(run[key], key) for key in ("force_cost", "torque_cost", "action_cost")
              if run.get(key)}
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
+    init = None
+    if run.get("init_from"):  # a second stage: PPO goes on from a trained model, on this run's envs
+        if run.get("warm_start"):
+            raise SystemExit("init_from and warm_start exclude each other (the model is trained already)")
+        init = resolve_init_from(run["init_from"], args.env, args.action_mode, args.seed, bool(run.get("normalize")))
 
     out = Path(args.out)
     final = out / "final_model.zip"
@@ -421,6 +459,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                                                          if run.get("torque_cost") else {}),
                 **({"action_cost": run["action_cost"]} if run.get("action_cost") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
+                # the starting model's folder, env steps and file hash (this run's steps come on top of them)
+                **({"init_from": {k: init[k] for k in ("folder", "steps", "sha256")}} if init else {}),
                 "ppo": ppo_kwargs,
                 # relative paths: run configs get committed and must not name this machine's folders
                 "config_file": os.path.relpath(args.config or config_path(args.env, args.action_mode)),
@@ -489,6 +529,9 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
             if latest is not None and latest.get("vecnormalize"):
                 env = VecNormalize.load(str(ckpt_dir / latest["vecnormalize"]), env)
                 env.training = True
+            elif init is not None:  # the starting model's statistics go on being updated
+                env = VecNormalize.load(init["vecnormalize"], env)
+                env.training = True
             else:
                 env = VecNormalize(env, gamma=ppo_kwargs.get("gamma", 0.99), **norm)
             eval_env = VecNormalize(eval_env, training=False, norm_obs=norm["norm_obs"], norm_reward=False,
@@ -516,6 +559,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 restore_rng_state({**state["rng"], "envs": state["eval_rng"]}, eval_env)
         else:
             model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
+            if init is not None:  # weights and optimiser state of the starting model; this config's PPO settings
+                model.set_parameters(init["model"], exact_match=True, device="cpu")
             if run.get("warm_start"):  # behaviour cloning from a script; its env steps count towards the budget
                 from warm_start import warm_start
 
