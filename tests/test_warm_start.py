@@ -389,3 +389,69 @@ def test_a_resumed_anchored_run_continues_the_anchor_schedule(tmp_path):
     train_ppo.main(argv(part))
     assert [s["start_step"] for s in json.loads((part / train_ppo.RUN_FILE).read_text())["sessions"]] == [258, 514]
     assert len(rates(whole)) == 6 and rates(part) == rates(whole)
+
+
+# -- init_from: a second stage that goes on from a trained model (train_ppo.resolve_init_from) ----------------------
+def _first_stage(tmp_path, env_id: str = "ButtonPress-v0") -> Path:
+    out = tmp_path / "model_s4"
+    train_ppo.main(["--env", env_id, "--total-timesteps", "256", "--n-envs", "2", "--seed", "3", "--out", str(out),
+                    "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0",
+                    "--override", json.dumps({**PPO_SMALL, "warm_start": None})])
+    return out
+
+
+def test_init_from_starts_from_the_models_weights_and_statistics(tmp_path):
+    import hashlib
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO
+
+    first = _first_stage(tmp_path)
+    second = tmp_path / "stage2"
+    # learning rate 0: the update leaves the loaded weights as they are, so they must equal the first stage's
+    train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "128", "--n-envs", "2", "--seed", "4",
+                    "--stiffness", "300", "1200", "--out", str(second), "--eval-freq", "100000",
+                    "--checkpoint-freq", "100000", "--verbose", "0", "--override",
+                    json.dumps({**PPO_SMALL, "warm_start": None, "learning_rate": 0.0,
+                                "init_from": str(tmp_path / "model_s{seed}")})])  # {seed}: this run's
+    a = PPO.load(first / "final_model.zip", device="cpu").policy.state_dict()
+    b = PPO.load(second / "final_model.zip", device="cpu").policy.state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    fresh = PPO("MlpPolicy", gymnasium.make("ButtonPress-v0"), seed=4, device="cpu").policy.state_dict()
+    assert not torch.equal(fresh["action_net.weight"], a["action_net.weight"])  # the check can fail
+    with open(first / "vecnormalize.pkl", "rb") as fh:
+        stats_a = pickle.load(fh)
+    with open(second / "vecnormalize.pkl", "rb") as fh:
+        stats_b = pickle.load(fh)
+    # the statistics went on: 128 steps and the first reset of the 2 envs on top of the first stage's
+    assert stats_b.obs_rms.count == pytest.approx(stats_a.obs_rms.count + 128 + 2)
+    config = json.loads((second / "run_config.json").read_text())
+    assert config["env_kwargs"]["stiffness"] == [300.0, 1200.0]
+    assert config["init_from"]["steps"] == json.loads((first / "run.json").read_text())["num_timesteps"] == 256
+    assert config["init_from"]["sha256"] == hashlib.sha256((first / "final_model.zip").read_bytes()).hexdigest()
+    assert config["warm_start"] is None and not (second / warm_start.DEMOS_FILE).exists()
+
+
+def test_init_from_is_checked_before_the_run_folder_is_written(tmp_path):
+    first = _first_stage(tmp_path)
+    cases = [({"init_from": str(tmp_path / "nothing")}, "no .*final_model.zip"),
+             ({"init_from": str(first), "warm_start": {"episodes": 1}}, "exclude each other"),
+             ({"init_from": 3}, "must be a folder")]
+    for override, match in cases:
+        out = tmp_path / "stage2"
+        with pytest.raises(SystemExit, match=match):
+            train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
+                            "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None, **override})])
+        assert not out.exists()
+    out = tmp_path / "door"  # a button model cannot start a door run
+    with pytest.raises(SystemExit, match="holds a ButtonPress-v0 / goal_delta model, not DoorOpen-v0"):
+        train_ppo.main(["--env", "DoorOpen-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
+                        "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
+                                                                    "init_from": str(first)})])
+    assert not out.exists()
+    (first / "vecnormalize.pkl").unlink()
+    with pytest.raises(SystemExit, match="has no vecnormalize.pkl"):
+        train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
+                        "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
+                                                                    "init_from": str(first)})])
