@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "action_cost", "bc_anchor", "init_from")
+            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -437,11 +437,15 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if not run.get("warm_start"):
             raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
 
-    from wrappers import check_force_cost
+    from wrappers import check_force_cost, check_release_shaping
 
     # the training-time reward wrappers' settings (baselines/wrappers.py), checked before the run folder is written
     costs = {key: check_force_cost(run[key], key) for key in ("force_cost", "torque_cost", "action_cost")
              if run.get(key)}
+    if run.get("release_shaping"):
+        if args.env.split(":")[-1] != "ButtonPress-v0":
+            raise SystemExit(f"release_shaping is for ButtonPress-v0 only, not {args.env}")
+        costs["release_shaping"] = check_release_shaping(run["release_shaping"])
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
     init = None
     if run.get("init_from"):  # a second stage: PPO goes on from a trained model, on this run's envs
@@ -458,6 +462,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 "force_cost": run.get("force_cost"), **({"torque_cost": run["torque_cost"]}
                                                          if run.get("torque_cost") else {}),
                 **({"action_cost": run["action_cost"]} if run.get("action_cost") else {}),
+                **({"release_shaping": run["release_shaping"]} if run.get("release_shaping") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
                 # the starting model's folder, env steps and file hash (this run's steps come on top of them)
                 **({"init_from": {k: init[k] for k in ("folder", "steps", "sha256")}} if init else {}),
@@ -504,7 +509,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         from wrappers import training_wrapper
 
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
-        wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"))
+        wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
+                                costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99))
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -559,7 +565,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 restore_rng_state({**state["rng"], "envs": state["eval_rng"]}, eval_env)
         else:
             model = PPO("MlpPolicy", env, seed=args.seed, verbose=args.verbose, device="cpu", **ppo_kwargs)
-            if init is not None:  # weights and optimiser state of the starting model; this config's PPO settings
+            if init is not None:  # the starting model's weights and the optimiser state its file holds
+                # (an exported model's is a fresh optimiser's, export_models.py); this config's PPO settings
                 model.set_parameters(init["model"], exact_match=True, device="cpu")
             if run.get("warm_start"):  # behaviour cloning from a script; its env steps count towards the budget
                 from warm_start import warm_start

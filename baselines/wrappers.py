@@ -21,6 +21,16 @@ largest element of ``|a_t - a_(t-1)|`` (the action before an episode's first is 
 step: the button's learned release right after the ``pressed`` latch (z from -0.05 to +0.55 in one step) is a
 one-step torque spike that a per-step torque cost charges at most once. No config uses it: piloted on the button,
 it made the policies keep pushing after the latch (baselines/README.md, *Issue 9's targets*).
+
+``ButtonReleaseShaping`` (ButtonPress-v0 only): potential-based shaping (Ng, Harada and Russell 1999) towards
+taking the goal back out of the button once it has been pressed, ``Phi(s) = -weight * pressed * min(1, max(0,
+depth) / scale)`` with ``depth = (x_d - cap top at rest) . press axis`` (m: how far the goal lies inside the
+button) and ``pressed`` the env's latch; ``reward += gamma * Phi(s') - Phi(s)`` with gamma PPO's and ``Phi = 0`` at a
+terminal state, so a whole episode's shaping telescopes to ``gamma^T Phi(s_T) - Phi(s_0)`` and the optimal policy
+is that of the plain reward. In ``info["reward_release_shaping"]``; config key ``"release_shaping": {"weight": w,
+"scale": m}``. What it is for: a policy that gates its release on the contact force stops retracting on a
+button stiffer than any in training (its goal still centimetres inside, the button held at 40 % travel); this
+makes the goal's depth itself pay, a signal that does not scale with the stiffness.
 """
 
 from __future__ import annotations
@@ -104,9 +114,64 @@ class ActionChangeCost(_BoundedCost):
         return change
 
 
+SHAPING_KEYS = ("weight", "scale")
+
+
+def check_release_shaping(config: dict[str, Any]) -> dict[str, float]:
+    """``release_shaping``'s settings, checked: weight >= 0, scale > 0 (m)."""
+    if not isinstance(config, dict) or set(config) != set(SHAPING_KEYS):
+        raise SystemExit(f"release_shaping must be an object with the keys {SHAPING_KEYS}, got {config!r}")
+    for key in SHAPING_KEYS:
+        value = config[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0 \
+                or (key == "scale" and value <= 0):
+            raise SystemExit(f"release_shaping.{key} must be a finite number >= 0 (scale > 0), got {value!r}")
+    return {key: float(config[key]) for key in SHAPING_KEYS}
+
+
+class ButtonReleaseShaping(gymnasium.Wrapper):
+    """Potential-based shaping towards a goal out of the pressed button (see the module docstring)."""
+
+    INFO_KEY = "reward_release_shaping"
+
+    def __init__(self, env: gymnasium.Env, weight: float, scale: float, gamma: float) -> None:
+        super().__init__(env)
+        from impedance_gym.tasks.button import ButtonPressTask
+
+        if not isinstance(getattr(env.unwrapped, "task", None), ButtonPressTask):
+            raise ValueError("release_shaping is for ButtonPress-v0 only (it reads the button's latch and axis)")
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma!r}")
+        self.weight, self.scale, self.gamma = float(weight), float(scale), float(gamma)
+        self._phi = 0.0
+
+    def potential(self) -> float:
+        env = self.env.unwrapped
+        task = env.task
+        if not task.pressed:
+            return 0.0
+        depth = float((np.asarray(env.sim.goal_pos) - task.button_top) @ task.button_axis)
+        return -self.weight * min(1.0, max(0.0, depth) / self.scale)
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        self._phi = self.potential()
+        return out
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi = 0.0 if terminated else self.potential()
+        shaping = self.gamma * phi - self._phi
+        self._phi = phi
+        info[self.INFO_KEY] = shaping
+        return obs, float(reward) + shaping, terminated, truncated, info
+
+
 def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None,
-                     action_cost: dict[str, float] | None = None):  # fmt: skip
-    """One function that wraps a training env in the configured cost wrappers (identity when none is set)."""
+                     action_cost: dict[str, float] | None = None,
+                     release_shaping: dict[str, float] | None = None, gamma: float = 0.99):  # fmt: skip
+    """One function that wraps a training env in the configured cost and shaping wrappers (identity when none is
+    set); ``gamma``: the discount the shaping uses (PPO's)."""
 
     def wrap(env: gymnasium.Env) -> gymnasium.Env:
         if force_cost:
@@ -115,6 +180,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
             env = TorqueRatioCost(env, **torque_cost)
         if action_cost:
             env = ActionChangeCost(env, **action_cost)
+        if release_shaping:
+            env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
         return env
 
     return wrap

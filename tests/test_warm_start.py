@@ -455,3 +455,61 @@ def test_init_from_is_checked_before_the_run_folder_is_written(tmp_path):
         train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
                         "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
                                                                     "init_from": str(first)})])
+
+
+# -- ButtonReleaseShaping (config key release_shaping) -----------------------------------------------------------
+def test_release_shaping_is_potential_based_on_the_goals_depth_in_the_pressed_button():
+    import wrappers
+
+    gamma, weight, scale = 0.995, 2.0, 0.05
+    env = wrappers.training_wrapper(None, None, None, {"weight": weight, "scale": scale}, gamma=gamma)(
+        gymnasium.make("ButtonPress-v0", stiffness=400.0))
+    assert isinstance(env, wrappers.ButtonReleaseShaping)
+    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+
+    def phi(unwrapped) -> float:  # from the world geometry: the goal's depth below the cap's rest top, once pressed
+        task = unwrapped.task
+        depth = float(np.dot(unwrapped.sim.goal_pos - task.button_top, task.button_axis))
+        return -weight * min(1.0, max(0.0, depth) / scale) if task.max_travel >= 0.95 * task.travel else 0.0
+
+    try:
+        policy = make_policy("moving-goal", plain)
+        (obs, info), _ = env.reset(seed=5), plain.reset(seed=5)
+        previous, shaping, potentials = phi(env.unwrapped), [], []
+        assert previous == 0.0  # not pressed at the start
+        while True:
+            action = policy(obs, info)
+            obs, reward, term, trunc, info = env.step(action)
+            _, plain_reward, *_ = plain.step(action)
+            now = 0.0 if term else phi(env.unwrapped)
+            assert info["reward_release_shaping"] == pytest.approx(gamma * now - previous, abs=1e-12)
+            assert reward == pytest.approx(plain_reward + info["reward_release_shaping"], abs=1e-12)
+            shaping.append(info["reward_release_shaping"])
+            potentials.append(now)
+            previous = now
+            if term or trunc:
+                break
+        assert term and info["is_success"]  # the script presses and lets go: a terminal state, Phi = 0
+        assert min(potentials) < -0.5  # after the latch the goal lies centimetres inside the button
+        # the discounted shaping of the whole episode telescopes to gamma^T Phi(s_T) - Phi(s_0) = 0
+        assert sum(gamma ** t * s for t, s in enumerate(shaping)) == pytest.approx(0.0, abs=1e-9)
+    finally:
+        env.close()
+        plain.close()
+
+
+def test_release_shaping_settings_and_task_are_checked(tmp_path):
+    import wrappers
+
+    for bad in ({"weight": 1.0}, {"weight": 1.0, "scale": 0.0}, {"weight": -1.0, "scale": 0.1},
+                {"weight": True, "scale": 0.1}, {"weight": float("nan"), "scale": 0.1}):
+        with pytest.raises(SystemExit, match="release_shaping"):
+            wrappers.check_release_shaping(bad)
+    with pytest.raises(ValueError, match="ButtonPress-v0 only"):
+        wrappers.ButtonReleaseShaping(gymnasium.make("DoorOpen-v0"), 1.0, 0.05, 0.99)
+    out = tmp_path / "door"
+    with pytest.raises(SystemExit, match="ButtonPress-v0 only, not DoorOpen-v0"):
+        train_ppo.main(["--env", "DoorOpen-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
+                        "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
+                                                                    "release_shaping": {"weight": 1, "scale": 1}})])
+    assert not out.exists()
