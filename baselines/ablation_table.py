@@ -46,6 +46,9 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",
     "peakfriction12": "friction U(0, 12) N m and the button's peak costs (torque 30) in training, validated on "
                       "that friction range, stopping rule",
+    "stage2": "a second stage: the final recipe's committed model, then 0.4 M more PPO steps on doors U(5, 30) "
+              "(init_from), validated at 5-30, stopping rule",
+    "stage2tc": "stage2 with the torque_cost wrapper from a ratio of 0.95 (scale 0.05, weight 1), stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
