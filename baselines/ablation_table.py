@@ -41,6 +41,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "freshseeds": "none: fresh seeds 14-17, trained, validated (two travels) and tested after the rule change",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
+    "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "
+                   "trained, tested, reverted), stopping rule at two travels",
     "friction8": "hinge friction U(0, 8) N m in training (env_kwargs friction), stopping rule",
     "friction12": "hinge friction U(0, 12) N m in training (env_kwargs friction), stopping rule",
     "friction16": "hinge friction U(0, 16) N m in training (env_kwargs friction), stopping rule",

@@ -30,7 +30,9 @@ terminal state, so a whole episode's shaping telescopes to ``gamma^T Phi(s_T) - 
 is that of the plain reward. In ``info["reward_release_shaping"]``; config key ``"release_shaping": {"weight": w,
 "scale": m}``. What it is for: a policy that gates its release on the contact force stops retracting on a
 button stiffer than any in training (its goal still centimetres inside, the button held at 40 % travel); this
-makes the goal's depth itself pay, a signal that does not scale with the stiffness.
+makes the goal's depth itself pay, a signal that does not scale with the stiffness. No config uses it: with the
+steeper torque cost it was the button's recipe for one test, 7 of 10 seeds against 8 (baselines/README.md, *Issue 9's
+targets*).
 """
 
 from __future__ import annotations
