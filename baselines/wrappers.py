@@ -45,18 +45,21 @@ import numpy as np
 KEYS = ("threshold", "scale", "weight")
 
 
-def check_force_cost(config: dict[str, Any], name: str = "force_cost") -> dict[str, float]:
-    """The wrapper's settings from a config's ``force_cost`` (or ``torque_cost``) object, checked."""
-    if not isinstance(config, dict) or set(config) != set(KEYS):
-        raise SystemExit(f"{name} must be an object with the keys {KEYS}, got {config!r}")
-    out = {}
-    for key in KEYS:
+def _check_settings(config: Any, name: str, keys: tuple[str, ...]) -> dict[str, float]:
+    """A wrapper's settings object with exactly ``keys``, each a finite number >= 0 and ``scale`` > 0, as floats."""
+    if not isinstance(config, dict) or set(config) != set(keys):
+        raise SystemExit(f"{name} must be an object with the keys {keys}, got {config!r}")
+    for key in keys:
         value = config[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0 or (key == "scale" and
-                                                                                            value <= 0):
-            raise SystemExit(f"{name}.{key} must be a number >= 0 (scale > 0), got {value!r}")
-        out[key] = float(value)
-    return out
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0 \
+                or (key == "scale" and value <= 0):
+            raise SystemExit(f"{name}.{key} must be a finite number >= 0 (scale > 0), got {value!r}")
+    return {key: float(config[key]) for key in keys}
+
+
+def check_force_cost(config: dict[str, Any], name: str = "force_cost") -> dict[str, float]:
+    """The wrapper's settings from a config's ``force_cost`` (or ``torque_cost``, ``action_cost``) object, checked."""
+    return _check_settings(config, name, KEYS)
 
 
 class _BoundedCost(gymnasium.Wrapper):
@@ -121,14 +124,7 @@ SHAPING_KEYS = ("weight", "scale")
 
 def check_release_shaping(config: dict[str, Any]) -> dict[str, float]:
     """``release_shaping``'s settings, checked: weight >= 0, scale > 0 (m)."""
-    if not isinstance(config, dict) or set(config) != set(SHAPING_KEYS):
-        raise SystemExit(f"release_shaping must be an object with the keys {SHAPING_KEYS}, got {config!r}")
-    for key in SHAPING_KEYS:
-        value = config[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0 \
-                or (key == "scale" and value <= 0):
-            raise SystemExit(f"release_shaping.{key} must be a finite number >= 0 (scale > 0), got {value!r}")
-    return {key: float(config[key]) for key in SHAPING_KEYS}
+    return _check_settings(config, "release_shaping", SHAPING_KEYS)
 
 
 class ButtonReleaseShaping(gymnasium.Wrapper):
