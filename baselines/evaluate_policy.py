@@ -113,6 +113,27 @@ def observation_normalizer(model: str, vecnormalize: str | None = None):
     return stats.normalize_obs  # SB3's own transform (identity when norm_obs is off)
 
 
+class ModelPolicy:
+    """A loaded model as a policy ``(obs, info) -> action``: the plain env's observation through the run's
+    observation memory (``stall_clock`` in its ``run_config.json``: :class:`wrappers.StallClock`, reset by
+    ``reset()`` at every episode; none for runs without one), then its VecNormalize statistics, then the network."""
+
+    def __init__(self, model, normalize_obs, deterministic: bool = True, stall_clock: dict | None = None) -> None:
+        from wrappers import StallClock, check_stall_clock
+
+        self.model, self.normalize_obs, self.deterministic = model, normalize_obs, deterministic
+        self.clock = StallClock(**check_stall_clock(stall_clock)) if stall_clock else None
+
+    def reset(self) -> None:
+        if self.clock is not None:
+            self.clock.reset()
+
+    def __call__(self, obs, info=None):
+        if self.clock is not None:
+            obs = self.clock(obs)
+        return self.model.predict(self.normalize_obs(obs), deterministic=self.deterministic)[0]
+
+
 def evaluate_block(env_id: str, env_kwargs: dict, policy_fn, episodes: int, seed: int, make_scripted=None):
     import gymnasium
     import numpy as np
@@ -215,10 +236,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         deterministic = not args.stochastic
         normalize_obs = observation_normalizer(args.model, args.vecnormalize)
 
-        def ppo_policy(obs, info):
-            return model.predict(normalize_obs(obs), deterministic=deterministic)[0]
-
-        candidates.append(("ppo", ppo_policy, None))
+        candidates.append(("ppo", ModelPolicy(model, normalize_obs, deterministic, run.get("stall_clock")), None))
     for name in [p.strip() for p in args.policies.split(",") if p.strip()]:
         if name not in SCRIPTED:
             raise SystemExit(f"unknown scripted policy {name!r}; choose from {SCRIPTED}")

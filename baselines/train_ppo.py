@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping")
+            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping", "stall_clock")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -92,7 +92,8 @@ def check_env_variants(env_id: str, env_kwargs: dict, rank_kwargs: list | None, 
             raise SystemExit(f"{env_id} does not take the env kwargs {kwargs}: {err}") from None
 
 
-def resolve_init_from(spec: str, env_id: str, action_mode: str, seed: int, normalize: bool) -> dict[str, Any]:
+def resolve_init_from(spec: str, env_id: str, action_mode: str, seed: int, normalize: bool,
+                      stall_clock: dict | None = None) -> dict[str, Any]:
     """Where a run that starts from a trained model (config key ``init_from``: a folder holding
     ``final_model.zip``, and ``vecnormalize.pkl`` where the run normalises; ``{seed}`` is replaced by the run's
     seed; relative to the repository root) takes its weights and statistics from, checked before the run folder
@@ -118,6 +119,9 @@ def resolve_init_from(spec: str, env_id: str, action_mode: str, seed: int, norma
     if (trained.get("env"), trained.get("action_mode")) != (env_id, action_mode):
         raise SystemExit(f"init_from: {folder} holds a {trained.get('env')} / {trained.get('action_mode')} model, "
                          f"not {env_id} / {action_mode}")
+    if trained.get("stall_clock") != stall_clock:  # the network's input: the same observation memory or none
+        raise SystemExit(f"init_from: {folder} was trained with stall_clock {trained.get('stall_clock')}, "
+                         f"this run has {stall_clock}")
     steps = json.loads((folder / "selected.json").read_text())["step"] if (folder / "selected.json").is_file() \
         else json.loads((folder / RUN_FILE).read_text())["num_timesteps"]
     rel = os.path.relpath(folder, root) if folder.is_relative_to(root) else str(folder)
@@ -437,7 +441,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if not run.get("warm_start"):
             raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
 
-    from wrappers import check_force_cost, check_release_shaping
+    from wrappers import check_force_cost, check_release_shaping, check_stall_clock
 
     # the training-time reward wrappers' settings (baselines/wrappers.py), checked before the run folder is written
     costs = {key: check_force_cost(run[key], key) for key in ("force_cost", "torque_cost", "action_cost")
@@ -446,12 +450,15 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if args.env.split(":")[-1] != "ButtonPress-v0":
             raise SystemExit(f"release_shaping is for ButtonPress-v0 only, not {args.env}")
         costs["release_shaping"] = check_release_shaping(run["release_shaping"])
+    # the policy's observation memory (not a reward term): the training, warm start and evaluation envs get it
+    stall_clock = check_stall_clock(run["stall_clock"]) if run.get("stall_clock") else None
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
     init = None
     if run.get("init_from"):  # a second stage: PPO goes on from a trained model, on this run's envs
         if run.get("warm_start"):
             raise SystemExit("init_from and warm_start exclude each other (the model is trained already)")
-        init = resolve_init_from(run["init_from"], args.env, args.action_mode, args.seed, bool(run.get("normalize")))
+        init = resolve_init_from(run["init_from"], args.env, args.action_mode, args.seed, bool(run.get("normalize")),
+                                 run.get("stall_clock"))
 
     out = Path(args.out)
     final = out / "final_model.zip"
@@ -464,6 +471,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 **({"action_cost": run["action_cost"]} if run.get("action_cost") else {}),
                 **({"release_shaping": run["release_shaping"]} if run.get("release_shaping") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
+                **({"stall_clock": run["stall_clock"]} if run.get("stall_clock") else {}),
                 # the starting model's folder, env steps and file hash (this run's steps come on top of them)
                 **({"init_from": {k: init[k] for k in ("folder", "steps", "sha256")}} if init else {}),
                 "ppo": ppo_kwargs,
@@ -506,11 +514,12 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         env_id = f"impedance_gym:{args.env}" if ":" not in args.env else args.env
         monitor_kwargs = {"info_keywords": ("is_success",), "override_existing": state is None}
         rank_kwargs = run.get("rank_env_kwargs") or []
-        from wrappers import training_wrapper
+        from wrappers import memory_wrapper, training_wrapper
 
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
         wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
-                                costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99))
+                                costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
+                                stall_clock=stall_clock)
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -519,12 +528,13 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         else:
             env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
                                monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
-                               wrapper_class=wrap if costs else None)
+                               wrapper_class=wrap if (costs or stall_clock) else None)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])
-        eval_env = DummyVecEnv([lambda: Monitor(gymnasium.make(args.env, **env_kwargs),
-                                                info_keywords=("is_success",))])
+        memory = memory_wrapper(stall_clock)  # the training evaluations' network sees what PPO's does
+        eval_env = DummyVecEnv([lambda: memory(Monitor(gymnasium.make(args.env, **env_kwargs),
+                                                       info_keywords=("is_success",)))])
         eval_env.seed(args.seed + 10_000)  # held apart from the training seeds
         normalize = run.get("normalize") or {}
         if normalize:

@@ -33,6 +33,17 @@ button stiffer than any in training (its goal still centimetres inside, the butt
 makes the goal's depth itself pay, a signal that does not scale with the stiffness. No config uses it: with the
 steeper torque cost it was the button's recipe for one test, 7 of 10 seeds against 8 (baselines/README.md, *Issue 9's
 targets*).
+
+``StallClockObservation`` (config key ``"stall_clock": {"speed": m/s, "horizon": steps}``): not a reward term but
+a memory for the policy, the one part of the scripted moving goal's state that an observation does not show. The
+scripts raise their temporary goal's lead once the hand has been slower than 1 cm/s for 6 steps (integral action);
+a policy that sees one observation cannot tell a hand that has just stopped from one stalled for a second, so it
+learns one lead per door angle or button depth and stops there on a door or button stiffer than any in training.
+The wrapper appends ``c = min(n, horizon) / horizon`` to the observation, ``n`` the number of consecutive
+observations (the reset's included) with the hand's speed (``OBS["hand_linvel"]``) below ``speed``. It reads
+nothing but the observation, so it is the policy's own preprocessing: ``train_ppo.py`` wraps the training, warm
+start and training-evaluation envs with it, records it in ``run_config.json``, and ``evaluate_policy.py`` runs the
+plain registered env with the same clock (:class:`StallClock`) in front of the model, reset at every episode.
 """
 
 from __future__ import annotations
@@ -41,6 +52,8 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+
+from impedance_gym.observations import OBS
 
 KEYS = ("threshold", "scale", "weight")
 
@@ -165,11 +178,73 @@ class ButtonReleaseShaping(gymnasium.Wrapper):
         return obs, float(reward) + shaping, terminated, truncated, info
 
 
+STALL_KEYS = ("speed", "horizon")
+
+
+def check_stall_clock(config: dict[str, Any]) -> dict[str, float]:
+    """``stall_clock``'s settings, checked: speed > 0 (m/s), horizon a whole number of steps >= 1."""
+    settings = _check_settings(config, "stall_clock", STALL_KEYS)
+    if settings["speed"] <= 0 or settings["horizon"] < 1 or settings["horizon"] != int(settings["horizon"]):
+        raise SystemExit(f"stall_clock needs speed > 0 and a whole horizon >= 1, got {config!r}")
+    return settings
+
+
+class StallClock:
+    """How long the hand has been still, from the observations alone: call it on every observation of an episode
+    (the reset's first) and it returns the observation with ``min(n, horizon) / horizon`` appended, ``n`` the
+    number of consecutive observations with the hand slower than ``speed``; ``reset()`` before each episode."""
+
+    def __init__(self, speed: float, horizon: float) -> None:
+        self.speed, self.horizon = float(speed), int(horizon)
+        self.n = 0
+
+    def reset(self) -> None:
+        self.n = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        still = float(np.linalg.norm(obs[OBS["hand_linvel"]])) < self.speed
+        self.n = self.n + 1 if still else 0
+        return np.append(obs, min(self.n, self.horizon) / self.horizon).astype(obs.dtype)
+
+
+class StallClockObservation(gymnasium.Wrapper):
+    """The env's observation with the stall clock appended (see the module docstring); reward and info unchanged."""
+
+    def __init__(self, env: gymnasium.Env, speed: float, horizon: float) -> None:
+        super().__init__(env)
+        self.clock = StallClock(speed, horizon)
+        box = env.observation_space
+        self.observation_space = gymnasium.spaces.Box(np.append(box.low, 0.0).astype(box.dtype),
+                                                      np.append(box.high, 1.0).astype(box.dtype), dtype=box.dtype)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.clock.reset()
+        return self.clock(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.clock(obs), reward, terminated, truncated, info
+
+
+def memory_wrapper(stall_clock: dict[str, float] | None):
+    """The policy's observation memory as an env wrapper (identity when none is set), for every env whose
+    observations reach the network in training: PPO's, the warm start's and the training evaluations'."""
+
+    def wrap(env: gymnasium.Env) -> gymnasium.Env:
+        return StallClockObservation(env, **stall_clock) if stall_clock else env
+
+    return wrap
+
+
 def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None,
                      action_cost: dict[str, float] | None = None,
-                     release_shaping: dict[str, float] | None = None, gamma: float = 0.99):  # fmt: skip
-    """One function that wraps a training env in the configured cost and shaping wrappers (identity when none is
-    set); ``gamma``: the discount the shaping uses (PPO's)."""
+                     release_shaping: dict[str, float] | None = None, gamma: float = 0.99,
+                     stall_clock: dict[str, float] | None = None):  # fmt: skip
+    """One function that wraps a training env in the configured cost and shaping wrappers and, outermost, the
+    policy's observation memory (identity when none is set); ``gamma``: the discount the shaping uses (PPO's)."""
+    memory = memory_wrapper(stall_clock)
 
     def wrap(env: gymnasium.Env) -> gymnasium.Env:
         if force_cost:
@@ -180,6 +255,6 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
             env = ActionChangeCost(env, **action_cost)
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
-        return env
+        return memory(env)
 
     return wrap
