@@ -513,3 +513,103 @@ def test_release_shaping_settings_and_task_are_checked(tmp_path):
                         "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
                                                                     "release_shaping": {"weight": 1, "scale": 1}})])
     assert not out.exists()
+
+
+# -- StallClockObservation (config key stall_clock): the policy's observation memory ------------------------------
+def test_the_stall_clock_counts_the_consecutive_observations_with_the_hand_still():
+    """Against a count kept here from the hand speeds of a scripted door episode (still below 1 cm/s): the appended
+    value is min(n, horizon) / horizon, the rest of the observation is the plain env's, and a reset starts it at
+    the reset observation again."""
+    import wrappers
+
+    from impedance_gym.observations import OBS
+
+    speed, horizon = 0.01, 10
+    env = wrappers.memory_wrapper({"speed": speed, "horizon": horizon})(gymnasium.make("DoorOpen-v0", stiffness=20.0))
+    plain = gymnasium.make("DoorOpen-v0", stiffness=20.0)
+    assert isinstance(env, wrappers.StallClockObservation)
+    assert env.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    assert env.observation_space.low[-1] == 0.0 and env.observation_space.high[-1] == 1.0
+    try:
+        script = make_policy("moving-goal", plain)
+        # the script, then the goal left alone (zero increments: the hand comes to rest), then the script again:
+        # each episode's count starts at its reset
+        for seed, rest in ((3, False), (4, True), (5, False)):
+            (obs, info), (raw, _) = env.reset(seed=seed), plain.reset(seed=seed)
+            n, values = 0, []
+            for _ in range(300):
+                still = float(np.linalg.norm(raw[OBS["hand_linvel"]])) < speed
+                n = n + 1 if still else 0
+                assert np.array_equal(obs[:-1], raw) and obs[-1] == min(n, horizon) / horizon
+                values.append(float(obs[-1]))
+                action = np.zeros(plain.action_space.shape) if rest else script(raw, info)
+                obs, _, term, trunc, info = env.step(action)
+                raw, *_ = plain.step(action)
+                if term or trunc:
+                    break
+            if rest:  # at rest the clock runs up to 1 and stays there
+                assert values[-50:] == [1.0] * 50
+            else:  # the script moves the hand with stops of a few steps (its stall check waits 6)
+                assert 0.0 in values and 0.5 <= max(values) < 1.0 and len(set(values)) >= 6
+    finally:
+        env.close()
+        plain.close()
+    for bad in ({"speed": 0.01}, {"speed": 0.0, "horizon": 10}, {"speed": 0.01, "horizon": 2.5},
+                {"speed": 0.01, "horizon": 0}, {"speed": float("nan"), "horizon": 10}):
+        with pytest.raises(SystemExit, match="stall_clock"):
+            wrappers.check_stall_clock(bad)
+
+
+def test_a_stall_clock_run_trains_and_evaluates_on_the_plain_env_with_the_same_clock(tmp_path, monkeypatch):
+    """train_ppo records the clock, its network reads 55 inputs on the door, and evaluate_policy gives the plain
+    registered env's observations to the model through the same clock, reset at every episode: the model's
+    inputs equal the training wrapper's observations of the same episode."""
+    import wrappers
+
+    clock = {"speed": 0.01, "horizon": 10}
+    out = tmp_path / "run"
+    final = train_ppo.main(["--env", "DoorOpen-v0", "--total-timesteps", "128", "--n-envs", "2", "--out", str(out),
+                            "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override",
+                            json.dumps({**PPO_SMALL, "warm_start": {"episodes": 1, "epochs": 1},
+                                        "stall_clock": clock})])
+    assert json.loads((out / "run_config.json").read_text())["stall_clock"] == clock
+    demos = np.load(out / warm_start.DEMOS_FILE)
+    assert demos["obs"].shape[1] == 55 and set(np.unique(demos["obs"][:, -1])) > {0.0, 1.0}  # the demos' clock too
+    from stable_baselines3 import PPO
+
+    model = PPO.load(final, device="cpu")
+    assert model.observation_space.shape == (55,)
+    seen = []
+    real_predict = type(model).predict
+
+    def recording_predict(self, obs, **kwargs):
+        seen.append(np.array(obs))
+        return real_predict(self, obs, **kwargs)
+
+    monkeypatch.setattr(type(model), "predict", recording_predict)
+    made = []
+    real_make = gymnasium.make
+    monkeypatch.setattr(gymnasium, "make", lambda env_id, **kw: made.append(kw) or real_make(env_id, **kw))
+    evaluate_policy.main(["--model", str(final), "--stiffness-values", "10", "--episodes", "2", "--seed", "7",
+                          "--policies", ""])
+    assert made == [{"action_mode": "goal_delta", "stiffness": 10.0}]  # the plain env
+    normalize = evaluate_policy.observation_normalizer(str(final))
+    env = wrappers.StallClockObservation(real_make("DoorOpen-v0", stiffness=10.0), **clock)
+    expected = []
+    for seed in (7, 8):  # the two episodes again, the clock in the env wrapper as in training
+        obs, _ = env.reset(seed=seed)
+        while True:
+            expected.append(normalize(obs))
+            obs, _, term, trunc, _ = env.step(real_predict(model, normalize(obs), deterministic=True)[0])
+            if term or trunc:
+                break
+    env.close()
+    assert len(seen) == len(expected) and all(np.array_equal(a, b) for a, b in zip(seen, expected, strict=True))
+    with pytest.raises(SystemExit, match="trained with stall_clock"):  # a second stage keeps the network's inputs
+        (tmp_path / "model_s0").mkdir()
+        for name in ("final_model.zip", "vecnormalize.pkl", "run_config.json", "run.json"):
+            (tmp_path / "model_s0" / name).write_bytes((out / name).read_bytes())
+        train_ppo.main(["--env", "DoorOpen-v0", "--total-timesteps", "128", "--n-envs", "2", "--out",
+                        str(tmp_path / "stage2"), "--verbose", "0", "--override",
+                        json.dumps({**PPO_SMALL, "warm_start": None, "init_from": str(tmp_path / "model_s{seed}")})])
+    assert not (tmp_path / "stage2").exists()
