@@ -51,6 +51,10 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "stage2": "a second stage: the final recipe's committed model, then 0.4 M more PPO steps on doors U(5, 30) "
               "(init_from), validated at 5-30, stopping rule",
     "stage2tc": "stage2 with the torque_cost wrapper from a ratio of 0.95 (scale 0.05, weight 1), stopping rule",
+    "clock": "the final recipe with the stall clock in the observation (stall_clock: steps the hand has been "
+             "slower than 1 cm/s, over 10 steps), stopping rule",
+    "stage2clock": "stage2tc from the clock models (init_from models/ablation/..._clock_s{seed}, stall_clock kept), "
+                   "validated at 5-30, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
