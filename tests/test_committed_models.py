@@ -70,3 +70,19 @@ def test_export_keeps_the_actions(tmp_path):
     assert np.array_equal(a.predict(obs, deterministic=True)[0], b.predict(obs, deterministic=True)[0])
     assert written[0].stat().st_size < 0.7 * (out / "final_model.zip").stat().st_size  # no optimiser moments
     assert (written[0].parent / "vecnormalize.pkl").is_file() and (written[0].parent / "run_config.json").is_file()
+
+
+def test_a_committed_stall_clock_model_reproduces_its_held_out_row():
+    """A model with the observation memory (run_config's stall_clock) runs the plain env through the clock
+    (evaluate_policy.ModelPolicy) and, for the first held-out episode, gives what its committed row says
+    (results/ablation/DoorOpen-v0_goal_delta_clock_s0.csv: 100 % at 40 N m/rad over seeds 1000-1009)."""
+    import csv
+
+    folder = MODELS / "ablation" / "DoorOpen-v0_goal_delta_clock_s0"
+    assert json.loads((folder / "run_config.json").read_text())["stall_clock"] == {"speed": 0.01, "horizon": 10}
+    table = ROOT / "baselines" / "results" / "ablation" / "DoorOpen-v0_goal_delta_clock_s0.csv"
+    committed = {float(r["stiffness"]): r for r in csv.DictReader(table.open())}
+    assert float(committed[40.0]["success_rate"]) == 1.0
+    rows = evaluate_policy.main(["--model", str(folder / "final_model.zip"), "--stiffness-values", "40",
+                                 "--episodes", "1", "--seed", "1000", "--policies", ""])
+    assert rows[0]["success_rate"] == 1.0 and rows[0]["max_torque_ratio"] <= float(committed[40.0]["max_torque_ratio"])
