@@ -303,3 +303,45 @@ def test_observation_layout_and_info():
     for key in ("door_angle", "hinge_torque", "arc_deviation", "arc_deviation_max", "is_success",
                 "reward_shaping", "reward_potential", "reward_arc"):
         assert key in info
+
+
+def _offset_grasp_episode(arc_reference: str, seed: int = 2, lift: float = 0.007):
+    """The moving-goal script shown the knob ``lift`` m higher than it is (its grasp site in the observation
+    moved up, world z): it grasps there, and the weld, which engages within 1 cm of the real site, holds the hand
+    off the site, off the knob's arc (as the PPO baselines' grasps do, 6.7-9.8 mm). Returns per env step
+    (grasped, arc_deviation, reward_arc), the door's final angle and success."""
+    env = make(arc_reference=arc_reference, stiffness=10.0)
+    policy = make_policy("moving-goal", env)
+    obs, info = env.reset(seed=seed)
+    rows = []
+    for _ in range(500):
+        shown = obs.copy()
+        hand_rot = se3.quat_to_matrix(obs[OBS["hand_quat"]])
+        shown[DOOR_OBS["knob_rel_pos"]] += hand_rot.T @ np.array([0.0, 0.0, lift])
+        obs, _, term, trunc, info = env.step(policy(shown, info))
+        rows.append((bool(info["grasped"]), float(info["arc_deviation"]), float(info["reward_arc"])))
+        if term or trunc:
+            break
+    env.close()
+    return rows, float(info["door_angle"]), bool(info["is_success"])
+
+
+def test_the_arc_cost_charges_the_grasp_offset_by_default_and_only_its_change_with_arc_reference_grasp():
+    """v0's arc cost is min(1, d / 5 cm) per grasped step with d the tip's distance from the knob arc; under the
+    weld, d stays at the grasp offset for the whole opening, so an offset grasp pays for it at every step.
+    ``arc_reference="grasp"`` charges min(1, |d - d at the grasp| / 5 cm); the physics is the same."""
+    arc, angle_a, success_a = _offset_grasp_episode("arc")
+    grasp, angle_g, success_g = _offset_grasp_episode("grasp")
+    assert [r[:2] for r in arc] == [r[:2] for r in grasp] and angle_a == angle_g and success_a == success_g
+    assert success_a  # the script still opens the door from the offset grasp
+    held = [r for r in arc if r[0]]
+    offset = held[0][1]
+    assert 0.004 < offset < 0.0101  # accepted within 1 cm of the site, further than the script's own 3 mm
+    assert max(abs(d - offset) for _, d, _ in held) < 0.1 * offset  # the weld keeps the offset (within 10 %)
+    for (g, d, cost_a), (_, _, cost_g) in zip(arc, grasp, strict=True):
+        assert cost_a == pytest.approx(min(1.0, d / 0.05) if g else 0.0, abs=1e-12)
+        assert cost_g == pytest.approx(min(1.0, abs(d - offset) / 0.05) if g else 0.0, abs=1e-12)
+    total_a, total_g = sum(r[2] for r in arc), sum(r[2] for r in grasp)
+    assert total_a > 10 * total_g and total_a == pytest.approx(len(held) * offset / 0.05, rel=0.1)
+    with pytest.raises(ValueError, match="arc_reference"):
+        make(arc_reference="tip")

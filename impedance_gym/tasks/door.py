@@ -33,6 +33,9 @@ DOOR_OBS = {
 }
 
 
+ARC_REFERENCES = ("arc", "grasp")
+
+
 def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
@@ -78,8 +81,9 @@ class DoorOpenTask(Task):
     ``reward = (Phi_t - Phi_t-1) + 10 success - ctrl - arc`` with ``Phi = reach`` before the grasp
     (``tolerance(|tip - knob|, (0, 5 mm), margin 0.2 m)``) and ``Phi = 2 + 2 open`` while grasped
     (``open`` = door angle / target angle, clipped to [0, 1]); ``ctrl = 0.1 min(1, max(0, max_torque_ratio -
-    0.9))`` and the per-step cost ``arc = min(1, arc_deviation / 0.05 m)`` while grasped. The terms are in
-    ``info["reward_<term>"]`` (shaping, success, ctrl, arc, potential). ``sparse``: 1 on the success step,
+    0.9))`` and the per-step cost ``arc = min(1, arc_deviation / 0.05 m)`` while grasped (with
+    ``arc_reference="grasp"``: ``min(1, |arc_deviation - its value when the grasp engaged| / 0.05 m)``). The
+    terms are in ``info["reward_<term>"]`` (shaping, success, ctrl, arc, potential). ``sparse``: 1 on the success step,
     else 0.
     {safety costs}
 
@@ -120,6 +124,7 @@ class DoorOpenTask(Task):
     | ``door_pos_range`` | (0.02, 0.02, 0.0) | half-widths (m) of the uniform offset of the hinge |
     | ``door_yaw_range`` | 0.0 | max yaw (rad, <= 0.2) of the door about its hinge axis, uniform |
     | ``hold_time`` | 0.5 | s at the target, grasped, unsaturated, for success (0: the v0 single crossing) |
+    | ``arc_reference`` | "arc" | the ``arc`` cost's measure: "arc" (v0) or "grasp" (Rewards, Version History) |
     {common argument rows}
 
     ## Version History
@@ -133,6 +138,13 @@ class DoorOpenTask(Task):
       "peak" charges each cost once per episode, for its peak).
     * Unversioned: ``friction`` may be a ``(low, high)`` range sampled per reset (after the stiffness; a fixed
       value draws nothing, so seeded episodes at the defaults are unchanged); ``info["env_friction"]``.
+    * Unversioned: ``arc_reference`` ("arc" by default: v0's rewards unchanged). The weld holds the hand at the
+      pose where the grasp engaged, anywhere within 1 cm of the knob's grasp site, so the tip's distance from
+      the ideal arc is, within 0.3 mm, that grasp offset for the whole opening: the default ``arc`` cost charges
+      an imprecise (but accepted) grasp 0.13-0.2 per grasped step, 25-40 over an opening, more than the success
+      bonus and the shaping together (13), so that a success is worth less than never grasping (the collapse
+      of the PPO baselines, baselines/README.md). "grasp" charges only the deviation's change after the grasp:
+      the hand dragged off the arc, which is what the cost is for.
     """
 
     scene_file = "door_open.xml"
@@ -153,6 +165,7 @@ class DoorOpenTask(Task):
         door_pos_range: tuple[float, float, float] = (0.02, 0.02, 0.0),
         door_yaw_range: float = 0.0,
         hold_time: float = 0.5,
+        arc_reference: str = "arc",
     ) -> None:
         self.stiffness_range = check_range("stiffness", stiffness, positive=True)
         self.hinge_damping = check_nonnegative("hinge_damping", hinge_damping)
@@ -161,6 +174,10 @@ class DoorOpenTask(Task):
         self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
         self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
         self.hold_time = check_nonnegative("hold_time", hold_time, upper=10.0)
+        if not isinstance(arc_reference, str) or arc_reference not in ARC_REFERENCES:
+            raise ValueError(f"arc_reference must be one of {ARC_REFERENCES}, got {arc_reference!r}")
+        self.arc_reference = arc_reference
+        self._arc_at_grasp: float | None = None  # arc_deviation when the current grasp engaged
         self.spring = SpringJoint("door_hinge", self.stiffness_range, self.hinge_damping, HINGE_RANGE,
                                   frictionloss=self.friction_range, spring_ref=0.0)  # fmt: skip
         self.arc_deviation_max = 0.0
@@ -243,6 +260,7 @@ class DoorOpenTask(Task):
         self._place_door(pos, yaw)
         self.arc_deviation_max = 0.0
         self._hold_start = None
+        self._arc_at_grasp = None
         return {"env_stiffness": self.env_stiffness, "env_friction": self.env_friction, **self._geometry_info()}
 
     def _geometry_info(self) -> dict[str, Any]:
@@ -285,7 +303,12 @@ class DoorOpenTask(Task):
         deviation = self.arc_deviation
         if self.grasped:
             self.arc_deviation_max = max(self.arc_deviation_max, deviation)
-        penalties = {"arc": float(self.grasped) * min(1.0, deviation / 0.05)}
+            if self._arc_at_grasp is None:
+                self._arc_at_grasp = deviation
+        else:
+            self._arc_at_grasp = None
+        charged = abs(deviation - self._arc_at_grasp) if (self.grasped and self.arc_reference == "grasp") else deviation
+        penalties = {"arc": float(self.grasped) * min(1.0, charged / 0.05)}
         info = {
             "is_success": bool(success),
             "env_stiffness": self.env_stiffness,
