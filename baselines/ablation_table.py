@@ -55,6 +55,9 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
              "slower than 1 cm/s, over 10 steps), stopping rule",
     "stage2clock": "stage2tc from the clock models (init_from models/ablation/..._clock_s{seed}, stall_clock kept), "
                    "validated at 5-30, stopping rule",
+    "arcgrasp": "the final recipe with arc_reference grasp in the training env (the arc cost on the change since "
+                "the grasp, not the grasp offset), stopping rule",
+    "stage2arc": "stage2tc from the arcgrasp models, arc_reference grasp kept, validated at 5-30, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 

@@ -141,7 +141,7 @@ class DoorOpenTask(Task):
     * Unversioned: ``arc_reference`` ("arc" by default: v0's rewards unchanged). The weld holds the hand at the
       pose where the grasp engaged, anywhere within 1 cm of the knob's grasp site, so the tip's distance from
       the ideal arc is, within 0.3 mm, that grasp offset for the whole opening: the default ``arc`` cost charges
-      an imprecise (but accepted) grasp 0.13-0.2 per grasped step, 25-40 over an opening, more than the success
+      an imprecise (but accepted) grasp 0.13-0.2 per grasped step, 35-49 over an opening, more than the success
       bonus and the shaping together (13), so that a success is worth less than never grasping (the collapse
       of the PPO baselines, baselines/README.md). "grasp" charges only the deviation's change after the grasp:
       the hand dragged off the arc, which is what the cost is for.
