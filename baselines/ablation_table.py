@@ -58,6 +58,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "arcgrasp": "the final recipe with arc_reference grasp in the training env (the arc cost on the change since "
                 "the grasp, not the grasp offset), stopping rule",
     "stage2arc": "stage2tc from the arcgrasp models, arc_reference grasp kept, validated at 5-30, stopping rule",
+    "stage2arcplain": "stage2 (no torque_cost) from the arcgrasp models, arc_reference grasp kept, validated at "
+                      "5-30, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
