@@ -60,6 +60,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "stage2arc": "stage2tc from the arcgrasp models, arc_reference grasp kept, validated at 5-30, stopping rule",
     "stage2arcplain": "stage2 (no torque_cost) from the arcgrasp models, arc_reference grasp kept, validated at "
                       "5-30, stopping rule",
+    "stage2arcpeak": "stage2arcplain with the torque penalty charged once per episode for its peak (safety_cost "
+                     "peak, torque_penalty 10), validated at 5-30, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
