@@ -62,6 +62,7 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
                       "5-30, stopping rule",
     "stage2arcpeak": "stage2arcplain with the torque penalty charged once per episode for its peak (safety_cost "
                      "peak, torque_penalty 10), validated at 5-30, stopping rule",
+    "stage2arcpeak40": "stage2arcpeak on doors U(5, 40), validated at 5-40, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
