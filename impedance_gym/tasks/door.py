@@ -12,7 +12,7 @@ from impedance_gym import se3
 from impedance_gym.registration import register_task
 from impedance_gym.rewards import tolerance
 from impedance_gym.tasks.base import Experiment, GraspSpec, ProgressMetric, SpringJoint, Task
-from impedance_gym.validation import check_nonnegative, check_range, check_vector
+from impedance_gym.validation import check_choice, check_nonnegative, check_range, check_vector
 
 # nominal door pose (the hinge frame, body "door" in assets/door_open.xml): on the hinge axis at knob height
 DOOR_NOMINAL_POS = np.array([0.155, 0.445, 0.9])
@@ -174,9 +174,7 @@ class DoorOpenTask(Task):
         self.door_pos_range = check_vector("door_pos_range", door_pos_range, 3, upper=0.1)
         self.door_yaw_range = check_nonnegative("door_yaw_range", door_yaw_range, upper=0.2)
         self.hold_time = check_nonnegative("hold_time", hold_time, upper=10.0)
-        if not isinstance(arc_reference, str) or arc_reference not in ARC_REFERENCES:
-            raise ValueError(f"arc_reference must be one of {ARC_REFERENCES}, got {arc_reference!r}")
-        self.arc_reference = arc_reference
+        self.arc_reference = check_choice("arc_reference", arc_reference, ARC_REFERENCES)
         self._arc_at_grasp: float | None = None  # arc_deviation when the current grasp engaged
         self.spring = SpringJoint("door_hinge", self.stiffness_range, self.hinge_damping, HINGE_RANGE,
                                   frictionloss=self.friction_range, spring_ref=0.0)  # fmt: skip
