@@ -63,6 +63,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "stage2arcpeak": "stage2arcplain with the torque penalty charged once per episode for its peak (safety_cost "
                      "peak, torque_penalty 10), validated at 5-30, stopping rule",
     "stage2arcpeak40": "stage2arcpeak on doors U(5, 40), validated at 5-40, stopping rule",
+    "stage2arcpeak40v20": "stage2arcpeak40's runs (retrained, the same command), validated with 20 episodes per "
+                          "value instead of 10, stopping rule",
 }
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
