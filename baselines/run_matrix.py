@@ -29,6 +29,7 @@ BASELINES = Path(__file__).resolve().parent
 MATRIX_FILE = BASELINES / "matrix.json"
 STATUS_FILE = "matrix_status.json"  # in --runs-dir: the status of every run of the last matrix command
 STOP_GRACE_S = 30.0  # a stopped matrix gives its runs this long to save before they are killed
+REPORTED_DIR = "reported"  # in an earlier stage's run folder: its reported model, where the next stage starts
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -97,33 +98,115 @@ def plan(args: argparse.Namespace, matrix: dict[str, Any]) -> list[dict[str, Any
     seeds = _split(args.seeds, list(matrix["seeds"]), int)
     wall = args.max_wall_time if args.max_wall_time is not None else matrix.get("max_wall_time")
     runs_dir = Path(args.runs_dir)
+    cli_override = json.loads(args.override) if args.override else {}
     runs = []
     for env in envs:
-        low, high = matrix["tasks"][env]["stiffness"]
+        task = matrix["tasks"][env]
+        stages = [{"stiffness": task["stiffness"]}, *check_stages(env, task.get("stages", []))]
         for mode in modes:
             config = train_ppo.load_config(env, mode)
-            if args.override:
-                config.update(json.loads(args.override))
-            total = max(1, round(int(config.get("total_timesteps", 100_000)) * args.steps_scale))
-            n_envs = int(args.n_envs or config.get("n_envs", 1))
-            cpus = args.cpus_per_run or (1 if config.get("vec_env", "subproc") == "dummy" or n_envs == 1 else n_envs)
             # a task may list more seeds for one mode (the headline goal_delta rows): "seeds": {"goal_delta": [...]}
-            mode_seeds = seeds if args.seeds else list(matrix["tasks"][env].get("seeds", {}).get(mode, seeds))
+            mode_seeds = seeds if args.seeds else list(task.get("seeds", {}).get(mode, seeds))
             for seed in mode_seeds:
                 name = f"{env}_{mode}_s{seed}"
-                out = runs_dir / name
-                argv = ["--env", env, "--action-mode", mode, "--stiffness", f"{low:g}", f"{high:g}",
-                        "--total-timesteps", str(total), "--seed", str(seed), "--out", str(out),
-                        "--verbose", str(args.verbose)]
-                for flag, value in (("--max-wall-time", wall), ("--n-envs", args.n_envs),
-                                    ("--eval-freq", args.eval_freq), ("--n-eval-episodes", args.n_eval_episodes),
-                                    ("--checkpoint-freq", args.checkpoint_freq), ("--override", args.override)):
-                    if value is not None:
-                        argv += [flag, str(value)]
-                runs.append({"name": name, "env": env, "mode": mode, "seed": seed, "total": total, "cpus": cpus,
-                             "out": str(out), "log": str(runs_dir / f"{name}.log"), "argv": argv,
+                chain = []
+                for k, stage in enumerate(stages, start=1):
+                    # the last stage is the run (<runs-dir>/<name>); stage k before it in <runs-dir>/stage<k>/<name>,
+                    # its reported model exported to <that folder>/reported, where the next stage starts from
+                    out = runs_dir / name if k == len(stages) else runs_dir / f"stage{k}" / name
+                    override = {**stage.get("override", {}), **cli_override}
+                    if k > 1:
+                        override["init_from"] = str(Path(chain[-1]["out"]) / REPORTED_DIR)
+                    merged = {**config, **override}
+                    total = max(1, round(int(merged.get("total_timesteps", 100_000)) * args.steps_scale))
+                    low, high = stage["stiffness"]
+                    argv = ["--env", env, "--action-mode", mode, "--stiffness", f"{low:g}", f"{high:g}",
+                            "--total-timesteps", str(total), "--seed", str(seed), "--out", str(out),
+                            "--verbose", str(args.verbose)]
+                    for flag, value in (("--max-wall-time", wall), ("--n-envs", args.n_envs),
+                                        ("--eval-freq", args.eval_freq), ("--n-eval-episodes", args.n_eval_episodes),
+                                        ("--checkpoint-freq", args.checkpoint_freq),
+                                        ("--override", json.dumps(override) if override else None)):
+                        if value is not None:
+                            argv += [flag, str(value)]
+                    if k > 1:  # the stopping rule on the previous stage: which of its models this one starts from
+                        rule = stage["start_from"]
+                        previous = Path(chain[-1]["out"])
+                        chain[-1]["select"] = [
+                            "--runs", str(previous.parent), "--glob", previous.name,
+                            "--values", ",".join(f"{v:g}" for v in rule["values"]),
+                            "--episodes", str(rule["episodes"]), "--select",
+                            *(["--env-kwargs", json.dumps(rule["env_kwargs"])] if "env_kwargs" in rule else []),
+                            "--out", str(previous / "validation.csv")]
+                    chain.append({"stage": k, "out": str(out), "total": total, "argv": argv})
+                n_envs = int(args.n_envs or config.get("n_envs", 1))
+                cpus = args.cpus_per_run or (1 if config.get("vec_env", "subproc") == "dummy" or n_envs == 1
+                                             else n_envs)
+                runs.append({"name": name, "env": env, "mode": mode, "seed": seed, "total": chain[-1]["total"],
+                             "cpus": cpus, "out": chain[-1]["out"], "log": str(runs_dir / f"{name}.log"),
+                             "argv": chain[-1]["argv"], "chain": chain,
                              "baselines": str(BASELINES), "cwd": os.getcwd()})
     return runs
+
+
+def check_stages(env: str, stages: Any) -> list[dict[str, Any]]:
+    """A task's ``stages`` of ``matrix.json`` (what follows its first run, in order), checked: each an object with
+    ``stiffness`` [low, high], ``start_from`` (the stopping rule on the previous stage: ``values``, ``episodes``,
+    optional ``env_kwargs``) and an optional ``override`` (config keys merged into the task's config file)."""
+    if not isinstance(stages, list):
+        raise SystemExit(f"{env}: stages must be a list, got {stages!r}")
+    for i, stage in enumerate(stages, start=2):
+        where = f"{env}: stage {i}"
+        if not isinstance(stage, dict) or not {"stiffness", "start_from"} <= set(stage) \
+                or set(stage) - {"stiffness", "start_from", "override", "_comment"}:
+            raise SystemExit(f"{where} must have the keys stiffness, start_from (and optionally override), got "
+                             f"{stage!r}")
+        low_high = stage["stiffness"]
+        if not (isinstance(low_high, list) and len(low_high) == 2 and all(isinstance(v, (int, float)) and v > 0
+                                                                           for v in low_high)
+                and low_high[0] <= low_high[1]):
+            raise SystemExit(f"{where}: stiffness must be [low, high] with 0 < low <= high, got {low_high!r}")
+        rule = stage["start_from"]
+        if not isinstance(rule, dict) or not {"values", "episodes"} <= set(rule) or not rule["values"] \
+                or not isinstance(rule["episodes"], int) or rule["episodes"] < 1:
+            raise SystemExit(f"{where}: start_from must have values (a list) and episodes (>= 1), got {rule!r}")
+        if not isinstance(stage.get("override", {}), dict) or "init_from" in stage.get("override", {}):
+            raise SystemExit(f"{where}: override must be an object without init_from (the previous stage is)")
+    return stages
+
+
+def current_stage(spec: dict[str, Any]) -> dict[str, Any]:
+    """The first stage of a run that is not finished (the last one when all are)."""
+    import train_ppo
+
+    return next((s for s in spec["chain"] if not train_ppo.is_finished(s["out"], s["total"])), spec["chain"][-1])
+
+
+def run_chain(chain: list[dict[str, Any]]) -> dict[str, Any]:
+    """Train (or resume) each stage of a run that is not finished; between stages, apply the stopping rule to the
+    stage just trained (``validate_checkpoints.py --select``, unless its ``selected.json`` exists) and export
+    its reported model to ``<stage>/reported``. Returns the stage that ran last (``stage``, ``out``)."""
+    import export_models
+    import train_ppo
+    import validate_checkpoints
+
+    for stage in chain:
+        out = Path(stage["out"])
+        if not train_ppo.is_finished(out, stage["total"]):
+            if len(chain) > 1:
+                print(f"== stage {stage['stage']} of {len(chain)}: {out}", flush=True)
+            train_ppo.main(stage["argv"])
+            if not train_ppo.is_finished(out, stage["total"]):  # stopped by --max-wall-time: resume next time
+                return stage
+        if stage.get("select"):
+            if not (out / validate_checkpoints.SELECTED_FILE).is_file():
+                validate_checkpoints.main(stage["select"])
+            reported = out / REPORTED_DIR
+            chosen = json.loads((out / validate_checkpoints.SELECTED_FILE).read_text())["step"]
+            if not (reported / validate_checkpoints.SELECTED_FILE).is_file() or json.loads(
+                    (reported / validate_checkpoints.SELECTED_FILE).read_text())["step"] != chosen:
+                export_models.export_run(out, reported)
+    return chain[-1]
 
 
 _STOP = None  # in a local pool worker: the matrix's stop event (set once the matrix is stopping)
@@ -163,7 +246,7 @@ def train_run(spec: dict[str, Any]) -> dict[str, Any]:
     error = None
     start = time.perf_counter()
     try:
-        train_ppo.main(spec["argv"])
+        run_chain(spec["chain"])
     except KeyboardInterrupt as exc:  # SIGTERM / SIGINT / ray.cancel: train_ppo saved what it had
         error = f"stopped ({exc or 'interrupted'})"
     except SystemExit as exc:
@@ -171,7 +254,8 @@ def train_run(spec: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 -- reported in the matrix's table, the traceback in the log
         traceback.print_exc()
         error = f"{type(exc).__name__}: {exc}"
-    run = train_ppo.read_run(spec["out"]) or {}
+    last = current_stage(spec)
+    run = train_ppo.read_run(last["out"]) or {}
     node = None
     if "ray" in sys.modules:
         import ray
@@ -308,9 +392,12 @@ def main(argv: list[str] | None = None) -> int:
             results[spec["name"]] = {"name": spec["name"], "status": "skipped (finished)",
                                      "num_timesteps": train_ppo.read_run(spec["out"])["num_timesteps"]}
             continue
-        latest = train_ppo.latest_checkpoint(spec["out"])
+        stage = current_stage(spec)
+        latest = train_ppo.latest_checkpoint(stage["out"])
         what = f"resume from {latest['step']} env steps" if latest else "start"
-        print(f"{'would ' if args.dry_run else ''}{what}: {spec['name']} ({spec['total']} env steps, "
+        if len(spec["chain"]) > 1:
+            what += f" stage {stage['stage']} of {len(spec['chain'])}"
+        print(f"{'would ' if args.dry_run else ''}{what}: {spec['name']} ({stage['total']} env steps, "
               f"{spec['cpus']} CPU)", flush=True)
         todo.append(spec)
     if args.dry_run or not todo:

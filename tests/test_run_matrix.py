@@ -94,11 +94,19 @@ def test_plan_reads_the_matrix_and_the_budgets_of_the_config_files(tmp_path):
     for spec in runs:
         config = train_ppo.load_config(spec["env"], spec["mode"])
         assert spec["total"] == config["total_timesteps"]  # 0.4 M, demonstrations included
-        low, high = matrix["tasks"][spec["env"]]["stiffness"]
-        args = train_ppo.parse_args(spec["argv"])  # what the run will be called with
-        assert (args.env, args.action_mode, args.seed) == (spec["env"], spec["mode"], spec["seed"])
-        assert args.stiffness == [low, high] and args.total_timesteps == spec["total"]
-        assert args.max_wall_time == matrix["max_wall_time"] and Path(args.out) == tmp_path / spec["name"]
+        task = matrix["tasks"][spec["env"]]
+        stages = [task, *task.get("stages", [])]  # the door: a second stage on stiffer doors
+        assert len(spec["chain"]) == len(stages) and spec["chain"][-1]["argv"] == spec["argv"]
+        for k, (stage, step) in enumerate(zip(stages, spec["chain"], strict=True), start=1):
+            low, high = stage["stiffness"]
+            args = train_ppo.parse_args(step["argv"])  # what the stage will be called with
+            assert (args.env, args.action_mode, args.seed) == (spec["env"], spec["mode"], spec["seed"])
+            assert args.stiffness == [low, high] and args.total_timesteps == step["total"]
+            assert args.max_wall_time == matrix["max_wall_time"]
+            assert Path(args.out) == (tmp_path / spec["name"] if k == len(stages) else tmp_path / f"stage{k}" /
+                                      spec["name"])
+            if k > 1:
+                assert json.loads(args.override)["init_from"] == str(Path(spec["chain"][k - 2]["out"]) / "reported")
         assert spec["cpus"] == 1  # vec_env "dummy": the 8 envs step in the run's own process
     assert {s["total"] for s in runs} == {400_000}
     small = run_matrix.plan(run_matrix.parse_args(["--envs", "KnobTurn-v0", "--modes", "goal_delta", "--seeds", "4,5",
@@ -117,8 +125,10 @@ def test_run_all_sh_is_the_matrix_command(tmp_path):
     proc = subprocess.run(["bash", str(BASELINES / "run_all.sh"), "--dry-run", "--runs-dir", str(tmp_path)],
                           capture_output=True, text=True, timeout=120, env={**_env(), "PYTHON": sys.executable})
     assert proc.returncode == 0, proc.stderr[-2000:]
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("would start: ")]
-    assert len(lines) == 34 and "ButtonPress-v0_goal_delta_s0 (400000 env steps, 1 CPU)" in lines[0]
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("would start")]
+    assert len(lines) == 34 and "would start: ButtonPress-v0_goal_delta_s0 (400000 env steps, 1 CPU)" == lines[0]
+    door = [line for line in lines if "DoorOpen-v0" in line]  # two stages: the first comes first
+    assert len(door) == 9 and all(line.startswith("would start stage 1 of 2: ") for line in door)
     assert not list(tmp_path.iterdir())  # a dry run trains nothing
 
 
@@ -212,6 +222,49 @@ def test_the_matrix_resumes_unfinished_runs_and_skips_finished_ones(tmp_path):
     proc = _matrix_cli(*argv, "--backend", "local")
     assert proc.returncode == 0 and "skip ButtonPress-v0_goal_delta_s0 (finished)" in proc.stdout, proc.stdout
     assert (Path(spec["out"]) / "final_model.zip").stat().st_mtime_ns == mtime
+
+
+def test_a_staged_task_trains_its_second_stage_from_the_model_the_stopping_rule_chose(tmp_path):
+    """A task with ``stages`` (matrix.json: the door's second stage): stage 1 in <runs>/stage1/<name>, the
+    stopping rule on it (validate_checkpoints --select), its reported model exported to stage1/<name>/reported,
+    and stage 2 as the run itself, from those weights and statistics, at its own stiffness range and override; a
+    second command skips the finished chain, a bad stage is refused before anything trains."""
+    matrix = {"tasks": {"ButtonPress-v0": {"stiffness": [100, 800], "stages": [
+        {"stiffness": [200, 1600], "start_from": {"values": [400], "episodes": 1},
+         "override": {"env_kwargs": {"torque_penalty": 7.0}}}]}},
+        "modes": ["goal_delta"], "seeds": [0]}
+    path = tmp_path / "matrix.json"
+    path.write_text(json.dumps(matrix))
+    runs = tmp_path / "runs"
+    argv = [*TINY_MATRIX, "--matrix", str(path), "--steps-scale", SCALE_512, "--runs-dir", str(runs)]
+    spec = run_matrix.plan(run_matrix.parse_args(argv), run_matrix.load_matrix(path))[0]
+    assert [Path(s["out"]) for s in spec["chain"]] == [runs / "stage1" / spec["name"], runs / spec["name"]]
+    assert Path(spec["out"]) == runs / spec["name"] and spec["total"] == 512
+    proc = _matrix_cli(*argv, "--backend", "local")
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
+    stage1, stage2 = runs / "stage1" / spec["name"], runs / spec["name"]
+    chosen = json.loads((stage1 / "selected.json").read_text())
+    assert chosen["validation"]["values"] == "400" and chosen["validation"]["episodes"] == 1
+    assert (stage1 / "validation.csv").is_file()
+    reported = stage1 / run_matrix.REPORTED_DIR
+    assert json.loads((reported / "selected.json").read_text())["step"] == chosen["step"]
+    assert _same_params(reported / "final_model.zip", stage1 / chosen["model"])  # the chosen checkpoint's weights
+    cfg = json.loads((stage2 / "run_config.json").read_text())
+    assert cfg["env_kwargs"]["stiffness"] == [200.0, 1600.0] and cfg["env_kwargs"]["torque_penalty"] == 7.0
+    assert cfg["init_from"]["steps"] == chosen["step"] and Path(cfg["init_from"]["folder"]).name == "reported"
+    first = json.loads((stage1 / "run_config.json").read_text())
+    assert first["env_kwargs"]["stiffness"] == [100.0, 800.0] and first["env_kwargs"].get("torque_penalty") != 7.0
+    assert json.loads((stage2 / train_ppo.RUN_FILE).read_text())["num_timesteps"] == 512
+    assert "stage 2 of 2" in (runs / f"{spec['name']}.log").read_text()
+    proc = _matrix_cli(*argv, "--backend", "local")
+    assert proc.returncode == 0 and f"skip {spec['name']} (finished)" in proc.stdout, proc.stdout
+    for bad, match in (({"stiffness": [5]}, "keys stiffness, start_from"),
+                       ({"stiffness": [40, 5], "start_from": {"values": [5], "episodes": 1}}, "0 < low <= high"),
+                       ({"stiffness": [5, 40], "start_from": {"values": [5]}}, "start_from must have"),
+                       ({"stiffness": [5, 40], "start_from": {"values": [5], "episodes": 1},
+                         "override": {"init_from": "x"}}, "without init_from")):
+        with pytest.raises(SystemExit, match=match):
+            run_matrix.check_stages("DoorOpen-v0", [bad])
 
 
 # -- loading a model ---------------------------------------------------------------------------------------------
