@@ -6,6 +6,15 @@ with ``max_calls=1`` and ``num_cpus`` CPUs), one torch thread, the budget and hy
 ``configs/<ENV>_<MODE>.json``, output in ``<runs-dir>/<ENV>_<MODE>_s<SEED>`` and its log in
 ``<runs-dir>/<ENV>_<MODE>_s<SEED>.log``. The same seed gives the same run on either backend.
 
+A task with ``stages`` in ``matrix.json`` (DoorOpen-v0: issue 9's two-stage recipe) trains a chain in that one
+process: stage 1 (its config file, the task's stiffness range) in ``<runs-dir>/stage1/<ENV>_<MODE>_s<SEED>``; the
+stopping rule on it (``validate_checkpoints.py --select`` at the next stage's ``start_from`` values and episodes,
+rows in its ``validation.csv``); its reported model exported to its ``reported/`` folder; then the next stage from
+those weights and observation statistics (``init_from``), at its own stiffness range with its ``override`` merged
+into the config, the last stage in ``<runs-dir>/<ENV>_<MODE>_s<SEED>`` (what ``select_all.sh``,
+``summarize_runs.py`` and ``export_models.py`` read). A stopped chain resumes in the stage it stopped in; a
+``--override`` applies to every stage (its keys win over a stage's).
+
     python baselines/run_matrix.py --backend local --jobs 2
     python baselines/run_matrix.py --envs ButtonPress-v0 --modes goal_delta --seeds 0,1,2,3,4 \\
         --backend ray --ray-address 10.0.0.5:6379

@@ -50,20 +50,42 @@ def load_run(run: Path, threshold: float) -> dict[str, Any]:
         columns=["time/total_timesteps", "time/time_elapsed"])
     progress = progress.dropna(subset=["time/total_timesteps", "time/time_elapsed"])
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
+    prior_steps, prior_wall = earlier_stages(cfg)
     hit = np.flatnonzero(success >= threshold)
     steps_to = float(steps[hit[0]]) if len(hit) else math.nan
     wall_to = (float(np.interp(steps_to, progress["time/total_timesteps"], progress["time/time_elapsed"]))
-               if len(hit) and len(progress) else math.nan)
+               + prior_wall if len(hit) and len(progress) else math.nan)
+    steps, steps_to = steps + prior_steps, steps_to + prior_steps  # a later stage: counted from the first's start
     return {
         "run": run.name, "env": cfg["env"], "action_mode": cfg["action_mode"], "seed": cfg["seed"],
         "stiffness": cfg["env_kwargs"].get("stiffness"), "n_envs": cfg["n_envs"],
-        "timesteps": int(timing.get("timesteps", steps[-1] if len(steps) else 0)),
-        "wall_s": float(timing.get("wall_s", math.nan)), "steps_per_s": float(timing.get("steps_per_s", math.nan)),
+        "timesteps": int(timing.get("timesteps", steps[-1] - prior_steps if len(steps) else 0)) + prior_steps,
+        "earlier_stages_timesteps": prior_steps,
+        "wall_s": float(timing.get("wall_s", math.nan)) + prior_wall,
+        "steps_per_s": float(timing.get("steps_per_s", math.nan)),
         "final_success": float(success[-1]) if len(success) else math.nan,
         "best_success": float(np.nanmax(success)) if len(success) else math.nan,
         "steps_to_threshold": steps_to, "wall_s_to_threshold": wall_to,
         "curve_steps": steps, "curve_success": success,
     }
+
+
+def earlier_stages(cfg: dict[str, Any]) -> tuple[int, float]:
+    """(env steps, wall-clock s) of the stages before a run that started from a trained model (``init_from``):
+    read from that folder's ``run.json`` and ``timing.json`` (recursively, for a chain of stages); (0, 0.0)
+    for a run from scratch, or where the folder is not at hand (then the run's own budget is reported)."""
+    init = cfg.get("init_from")
+    if not init:
+        return 0, 0.0
+    folder = Path(init["folder"])
+    folder = folder if folder.is_absolute() else Path(__file__).resolve().parent.parent / folder
+    try:
+        steps = int(json.loads((folder / "run.json").read_text())["num_timesteps"])
+        wall = float(json.loads((folder / "timing.json").read_text()).get("wall_s", 0.0))
+        before = earlier_stages(json.loads((folder / "run_config.json").read_text()))
+    except (OSError, ValueError, KeyError):
+        return 0, 0.0
+    return steps + before[0], wall + before[1]
 
 
 def mean_std(values) -> str:

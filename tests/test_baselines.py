@@ -253,6 +253,24 @@ def test_summary_steps_and_wall_clock_to_threshold(tmp_path):
     assert (tmp_path / "out" / "runs.csv").is_file() and (tmp_path / "out" / "summary.csv").is_file()
 
 
+def test_a_later_stage_counts_its_env_steps_and_wall_clock_from_the_first_stages_start(tmp_path):
+    """A run that started from a trained model (init_from, the door's second stage) reports the budget of both
+    stages and its curve and time to threshold from the first stage's start."""
+    _fake_run(tmp_path / "first", "goal_delta", 0, [0.0, 0.5])  # 20 k env steps, 20 s
+    (tmp_path / "first" / "run.json").write_text(json.dumps({"status": "finished", "num_timesteps": 20_000}))
+    _fake_run(tmp_path / "second", "goal_delta", 0, [0.5, 0.5, 1.0])
+    cfg = json.loads((tmp_path / "second" / "run_config.json").read_text())
+    cfg["init_from"] = {"folder": str(tmp_path / "first"), "steps": 10_000, "sha256": "0" * 64}
+    (tmp_path / "second" / "run_config.json").write_text(json.dumps(cfg))
+    second = summarize_runs.load_run(tmp_path / "second", 0.8)
+    assert second["timesteps"] == 30_000 + 20_000 and second["earlier_stages_timesteps"] == 20_000
+    assert second["steps_to_threshold"] == 30_000 + 20_000 and second["curve_steps"][0] == 10_000 + 20_000
+    assert second["wall_s_to_threshold"] == pytest.approx(30.0 + 20.0) and second["wall_s"] == pytest.approx(50.0)
+    cfg["init_from"]["folder"] = str(tmp_path / "gone")  # not at hand: the run's own budget
+    (tmp_path / "second" / "run_config.json").write_text(json.dumps(cfg))
+    assert summarize_runs.load_run(tmp_path / "second", 0.8)["timesteps"] == 30_000
+
+
 def test_summary_takes_runs_it_lacks_from_another_folder(tmp_path):
     """--also-runs: a run missing under --runs comes from an exported folder, even one saved without its learning
     curve (no curve: NaN success and times); a run under --runs wins over its exported copy."""
