@@ -13,7 +13,7 @@ RUNS=${1:-baselines/runs}
 # task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-40 N*m/rad: its second stage,
 # matrix.json; the first stage is validated by run_matrix.py at 5, 10, 20) and episodes
 declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20,40)
-declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=10)
+declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=20)
 # task: validation settings (env kwargs; every value under each): the button at its shortest and longest training
 # travel (5 and 10 mm, configs' rank_env_kwargs), so that a checkpoint that cannot yet press the stiffest training
 # button (800 N/m x 10 mm = 8 N) is not chosen; knob and door: the plain env
