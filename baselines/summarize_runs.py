@@ -35,11 +35,12 @@ MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 STYLES = ({"ls": "-", "marker": "o"}, {"ls": "--", "marker": "s"}, {"ls": ":", "marker": "^"})  # curves can overlap
 
 
-def load_run(run: Path, threshold: float) -> dict[str, Any]:
-    """Config, evaluation curve and time-to-threshold of one run directory."""
+def _stage(run: Path, cfg: dict[str, Any]) -> dict[str, Any]:
+    """One run folder's own evaluation curve, progress clock and budget, with those of the stages before it
+    (``init_from``: the folder it started from, recursively) in front, everything counted from the first stage's
+    start. An earlier stage's folder that is not at hand adds nothing (the run's own budget is reported)."""
     import pandas as pd
 
-    cfg = json.loads((run / "run_config.json").read_text())
     if (run / "eval" / "evaluations.npz").is_file():
         evals = np.load(run / "eval" / "evaluations.npz")
         steps = evals["timesteps"].astype(float)
@@ -50,42 +51,58 @@ def load_run(run: Path, threshold: float) -> dict[str, Any]:
         columns=["time/total_timesteps", "time/time_elapsed"])
     progress = progress.dropna(subset=["time/total_timesteps", "time/time_elapsed"])
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
-    prior_steps, prior_wall = earlier_stages(cfg)
+    own = {"steps": steps, "success": success, "clock_steps": progress["time/total_timesteps"].to_numpy(float),
+           "clock_s": progress["time/time_elapsed"].to_numpy(float),
+           "timesteps": int(timing.get("timesteps", steps[-1] if len(steps) else 0)),
+           "wall_s": float(timing.get("wall_s", math.nan)), "earlier_timesteps": 0}
+    before = earlier_stage(cfg)
+    if before is None:
+        return own
+    n, wall = before["timesteps"], before["wall_s"]
+    return {"steps": np.concatenate([before["steps"], own["steps"] + n]),
+            "success": np.concatenate([before["success"], own["success"]]),
+            "clock_steps": np.concatenate([before["clock_steps"], own["clock_steps"] + n]),
+            "clock_s": np.concatenate([before["clock_s"], own["clock_s"] + wall]),
+            "timesteps": own["timesteps"] + n, "wall_s": own["wall_s"] + wall, "earlier_timesteps": n}
+
+
+def earlier_stage(cfg: dict[str, Any]) -> dict[str, Any] | None:
+    """:func:`_stage` of the folder a run started from (config ``init_from``; relative paths from the repository
+    root), or None for a run from scratch or where that folder (its ``run.json``) is not at hand."""
+    init = cfg.get("init_from")
+    if not init:
+        return None
+    folder = Path(init["folder"])
+    folder = folder if folder.is_absolute() else Path(__file__).resolve().parent.parent / folder
+    try:
+        trained = json.loads((folder / "run_config.json").read_text())
+        steps = int(json.loads((folder / "run.json").read_text())["num_timesteps"])
+    except (OSError, ValueError, KeyError):
+        return None
+    return {**_stage(folder, trained), "timesteps": steps} if steps else None
+
+
+def load_run(run: Path, threshold: float) -> dict[str, Any]:
+    """Config, evaluation curve and time-to-threshold of one run directory (a later stage's from the start of its
+    first stage: :func:`_stage`)."""
+    cfg = json.loads((run / "run_config.json").read_text())
+    st = _stage(run, cfg)
+    steps, success = st["steps"], st["success"]
     hit = np.flatnonzero(success >= threshold)
     steps_to = float(steps[hit[0]]) if len(hit) else math.nan
-    wall_to = (float(np.interp(steps_to, progress["time/total_timesteps"], progress["time/time_elapsed"]))
-               + prior_wall if len(hit) and len(progress) else math.nan)
-    steps, steps_to = steps + prior_steps, steps_to + prior_steps  # a later stage: counted from the first's start
+    wall_to = (float(np.interp(steps_to, st["clock_steps"], st["clock_s"]))
+               if len(hit) and len(st["clock_steps"]) else math.nan)
+    timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
     return {
         "run": run.name, "env": cfg["env"], "action_mode": cfg["action_mode"], "seed": cfg["seed"],
         "stiffness": cfg["env_kwargs"].get("stiffness"), "n_envs": cfg["n_envs"],
-        "timesteps": int(timing.get("timesteps", steps[-1] - prior_steps if len(steps) else 0)) + prior_steps,
-        "earlier_stages_timesteps": prior_steps,
-        "wall_s": float(timing.get("wall_s", math.nan)) + prior_wall,
+        "timesteps": st["timesteps"], "earlier_stages_timesteps": st["earlier_timesteps"], "wall_s": st["wall_s"],
         "steps_per_s": float(timing.get("steps_per_s", math.nan)),
         "final_success": float(success[-1]) if len(success) else math.nan,
         "best_success": float(np.nanmax(success)) if len(success) else math.nan,
         "steps_to_threshold": steps_to, "wall_s_to_threshold": wall_to,
         "curve_steps": steps, "curve_success": success,
     }
-
-
-def earlier_stages(cfg: dict[str, Any]) -> tuple[int, float]:
-    """(env steps, wall-clock s) of the stages before a run that started from a trained model (``init_from``):
-    read from that folder's ``run.json`` and ``timing.json`` (recursively, for a chain of stages); (0, 0.0)
-    for a run from scratch, or where the folder is not at hand (then the run's own budget is reported)."""
-    init = cfg.get("init_from")
-    if not init:
-        return 0, 0.0
-    folder = Path(init["folder"])
-    folder = folder if folder.is_absolute() else Path(__file__).resolve().parent.parent / folder
-    try:
-        steps = int(json.loads((folder / "run.json").read_text())["num_timesteps"])
-        wall = float(json.loads((folder / "timing.json").read_text()).get("wall_s", 0.0))
-        before = earlier_stages(json.loads((folder / "run_config.json").read_text()))
-    except (OSError, ValueError, KeyError):
-        return 0, 0.0
-    return steps + before[0], wall + before[1]
 
 
 def mean_std(values) -> str:

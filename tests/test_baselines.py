@@ -264,7 +264,9 @@ def test_a_later_stage_counts_its_env_steps_and_wall_clock_from_the_first_stages
     (tmp_path / "second" / "run_config.json").write_text(json.dumps(cfg))
     second = summarize_runs.load_run(tmp_path / "second", 0.8)
     assert second["timesteps"] == 30_000 + 20_000 and second["earlier_stages_timesteps"] == 20_000
-    assert second["steps_to_threshold"] == 30_000 + 20_000 and second["curve_steps"][0] == 10_000 + 20_000
+    assert second["steps_to_threshold"] == 30_000 + 20_000  # the first stage's curve in front of the second's
+    assert second["curve_steps"].tolist() == [10_000, 20_000, 30_000, 40_000, 50_000]
+    assert second["curve_success"].tolist() == [0.0, 0.5, 0.5, 0.5, 1.0] and second["best_success"] == 1.0
     assert second["wall_s_to_threshold"] == pytest.approx(30.0 + 20.0) and second["wall_s"] == pytest.approx(50.0)
     cfg["init_from"]["folder"] = str(tmp_path / "gone")  # not at hand: the run's own budget
     (tmp_path / "second" / "run_config.json").write_text(json.dumps(cfg))

@@ -42,7 +42,13 @@ def test_every_run_of_the_matrix_has_a_committed_model():
         folder = MODELS / name
         config = json.loads((folder / "run_config.json").read_text())
         assert f"{config['env']}_{config['action_mode']}_s{config['seed']}" == name
-        assert (folder / "vecnormalize.pkl").is_file() and (folder / "warm_start.json").is_file()
+        assert (folder / "vecnormalize.pkl").is_file()
+        stages = MATRIX["tasks"][config["env"]].get("stages", [])
+        if stages:  # a chain (the door): the last stage's range, started from an earlier stage's model
+            assert config["env_kwargs"]["stiffness"] == [float(v) for v in stages[-1]["stiffness"]]
+            assert config["init_from"]["steps"] > 0 and len(config["init_from"]["sha256"]) == 64
+        else:  # trained from its warm start
+            assert (folder / "warm_start.json").is_file() and not config.get("init_from")
         run = json.loads((folder / "run.json").read_text())
         assert run["status"] == "finished" and run["num_timesteps"] >= config["total_timesteps"]
 
