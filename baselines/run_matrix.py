@@ -67,14 +67,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-freq", type=int, default=None)
     p.add_argument("--n-eval-episodes", type=int, default=None)
     p.add_argument("--checkpoint-freq", type=int, default=None)
-    p.add_argument("--override", default=None, help="JSON object merged into every run's config")
+    p.add_argument("--override", default=None, help="JSON object merged into every run's config (every stage's)")
+    p.add_argument("--stages", type=int, default=None,
+                   help="train only the first N stages of a task with stages (default: all; 1: its first stage "
+                        "alone, in <runs-dir>/<ENV>_<MODE>_s<SEED>, as for a task without stages)")
     p.add_argument("--verbose", type=int, default=1, help="train_ppo.py --verbose (its log goes to the .log file)")
     p.add_argument("--dry-run", action="store_true", help="list the runs and what would happen to each; train none")
     args = p.parse_args(argv)
     if args.ray_address and args.backend != "ray":
         p.error("--ray-address needs --backend ray")
-    if args.steps_scale <= 0 or (args.jobs is not None and args.jobs < 1):
-        p.error("--steps-scale must be > 0 and --jobs >= 1")
+    if args.steps_scale <= 0 or (args.jobs is not None and args.jobs < 1) or (args.stages is not None
+                                                                            and args.stages < 1):
+        p.error("--steps-scale must be > 0, --jobs and --stages >= 1")
     return args
 
 
@@ -111,7 +115,7 @@ def plan(args: argparse.Namespace, matrix: dict[str, Any]) -> list[dict[str, Any
     runs = []
     for env in envs:
         task = matrix["tasks"][env]
-        stages = [{"stiffness": task["stiffness"]}, *check_stages(env, task.get("stages", []))]
+        stages = [{"stiffness": task["stiffness"]}, *check_stages(env, task.get("stages", []))][:args.stages]
         for mode in modes:
             config = train_ppo.load_config(env, mode)
             # a task may list more seeds for one mode (the headline goal_delta rows): "seeds": {"goal_delta": [...]}

@@ -240,6 +240,9 @@ def test_a_staged_task_trains_its_second_stage_from_the_model_the_stopping_rule_
     spec = run_matrix.plan(run_matrix.parse_args(argv), run_matrix.load_matrix(path))[0]
     assert [Path(s["out"]) for s in spec["chain"]] == [runs / "stage1" / spec["name"], runs / spec["name"]]
     assert Path(spec["out"]) == runs / spec["name"] and spec["total"] == 512
+    alone = run_matrix.plan(run_matrix.parse_args([*argv, "--stages", "1"]), run_matrix.load_matrix(path))[0]
+    assert [Path(s["out"]) for s in alone["chain"]] == [runs / spec["name"]]  # the first stage alone, as before
+    assert train_ppo.parse_args(alone["argv"]).stiffness == [100, 800]
     proc = _matrix_cli(*argv, "--backend", "local")
     assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
     stage1, stage2 = runs / "stage1" / spec["name"], runs / spec["name"]
