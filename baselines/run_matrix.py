@@ -195,10 +195,10 @@ def current_stage(spec: dict[str, Any]) -> dict[str, Any]:
     return next((s for s in spec["chain"] if not train_ppo.is_finished(s["out"], s["total"])), spec["chain"][-1])
 
 
-def run_chain(chain: list[dict[str, Any]]) -> dict[str, Any]:
+def run_chain(chain: list[dict[str, Any]]) -> None:
     """Train (or resume) each stage of a run that is not finished; between stages, apply the stopping rule to the
     stage just trained (``validate_checkpoints.py --select``, unless its ``selected.json`` exists) and export
-    its reported model to ``<stage>/reported``. Returns the stage that ran last (``stage``, ``out``)."""
+    its reported model to ``<stage>/reported``. Stops after a stage that its wall-time limit stopped."""
     import export_models
     import train_ppo
     import validate_checkpoints
@@ -210,7 +210,7 @@ def run_chain(chain: list[dict[str, Any]]) -> dict[str, Any]:
                 print(f"== stage {stage['stage']} of {len(chain)}: {out}", flush=True)
             train_ppo.main(stage["argv"])
             if not train_ppo.is_finished(out, stage["total"]):  # stopped by --max-wall-time: resume next time
-                return stage
+                return
         if stage.get("select"):
             if not (out / validate_checkpoints.SELECTED_FILE).is_file():
                 validate_checkpoints.main(stage["select"])
@@ -219,7 +219,6 @@ def run_chain(chain: list[dict[str, Any]]) -> dict[str, Any]:
             if not (reported / validate_checkpoints.SELECTED_FILE).is_file() or json.loads(
                     (reported / validate_checkpoints.SELECTED_FILE).read_text())["step"] != chosen:
                 export_models.export_run(out, reported)
-    return chain[-1]
 
 
 _STOP = None  # in a local pool worker: the matrix's stop event (set once the matrix is stopping)

@@ -54,7 +54,8 @@ def _stage(run: Path, cfg: dict[str, Any]) -> dict[str, Any]:
     own = {"steps": steps, "success": success, "clock_steps": progress["time/total_timesteps"].to_numpy(float),
            "clock_s": progress["time/time_elapsed"].to_numpy(float),
            "timesteps": int(timing.get("timesteps", steps[-1] if len(steps) else 0)),
-           "wall_s": float(timing.get("wall_s", math.nan)), "earlier_timesteps": 0}
+           "wall_s": float(timing.get("wall_s", math.nan)), "steps_per_s": float(timing.get("steps_per_s", math.nan)),
+           "earlier_timesteps": 0}
     before = earlier_stage(cfg)
     if before is None:
         return own
@@ -63,7 +64,8 @@ def _stage(run: Path, cfg: dict[str, Any]) -> dict[str, Any]:
             "success": np.concatenate([before["success"], own["success"]]),
             "clock_steps": np.concatenate([before["clock_steps"], own["clock_steps"] + n]),
             "clock_s": np.concatenate([before["clock_s"], own["clock_s"] + wall]),
-            "timesteps": own["timesteps"] + n, "wall_s": own["wall_s"] + wall, "earlier_timesteps": n}
+            "timesteps": own["timesteps"] + n, "wall_s": own["wall_s"] + wall, "steps_per_s": own["steps_per_s"],
+            "earlier_timesteps": n}
 
 
 def earlier_stage(cfg: dict[str, Any]) -> dict[str, Any] | None:
@@ -76,10 +78,10 @@ def earlier_stage(cfg: dict[str, Any]) -> dict[str, Any] | None:
     folder = folder if folder.is_absolute() else Path(__file__).resolve().parent.parent / folder
     try:
         trained = json.loads((folder / "run_config.json").read_text())
-        steps = int(json.loads((folder / "run.json").read_text())["num_timesteps"])
+        json.loads((folder / "run.json").read_text())["num_timesteps"]  # a finished run's folder, not a stub
     except (OSError, ValueError, KeyError):
         return None
-    return {**_stage(folder, trained), "timesteps": steps} if steps else None
+    return _stage(folder, trained)
 
 
 def load_run(run: Path, threshold: float) -> dict[str, Any]:
@@ -92,12 +94,11 @@ def load_run(run: Path, threshold: float) -> dict[str, Any]:
     steps_to = float(steps[hit[0]]) if len(hit) else math.nan
     wall_to = (float(np.interp(steps_to, st["clock_steps"], st["clock_s"]))
                if len(hit) and len(st["clock_steps"]) else math.nan)
-    timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
     return {
         "run": run.name, "env": cfg["env"], "action_mode": cfg["action_mode"], "seed": cfg["seed"],
         "stiffness": cfg["env_kwargs"].get("stiffness"), "n_envs": cfg["n_envs"],
         "timesteps": st["timesteps"], "earlier_stages_timesteps": st["earlier_timesteps"], "wall_s": st["wall_s"],
-        "steps_per_s": float(timing.get("steps_per_s", math.nan)),
+        "steps_per_s": st["steps_per_s"],
         "final_success": float(success[-1]) if len(success) else math.nan,
         "best_success": float(np.nanmax(success)) if len(success) else math.nan,
         "steps_to_threshold": steps_to, "wall_s_to_threshold": wall_to,
