@@ -35,7 +35,7 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping", "stall_clock")
+            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping", "stall_clock", "wrench_gain")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -441,7 +441,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if not run.get("warm_start"):
             raise SystemExit("bc_anchor needs a warm_start (it anchors PPO to the warm start's demonstrations)")
 
-    from wrappers import check_force_cost, check_release_shaping, check_stall_clock
+    from wrappers import check_force_cost, check_release_shaping, check_stall_clock, check_wrench_gain
 
     # the training-time reward wrappers' settings (baselines/wrappers.py), checked before the run folder is written
     costs = {key: check_force_cost(run[key], key) for key in ("force_cost", "torque_cost", "action_cost")
@@ -452,6 +452,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         costs["release_shaping"] = check_release_shaping(run["release_shaping"])
     # the policy's observation memory (not a reward term): the training, warm start and evaluation envs get it
     stall_clock = check_stall_clock(run["stall_clock"]) if run.get("stall_clock") else None
+    # what PPO's envs show of the wrench (a training-time augmentation; demonstrations and evaluations: the plain one)
+    wrench_gain = check_wrench_gain(run["wrench_gain"]) if run.get("wrench_gain") else None
     check_env_variants(args.env, env_kwargs, run.get("rank_env_kwargs"), run.get("warm_start"))
     init = None
     if run.get("init_from"):  # a second stage: PPO goes on from a trained model, on this run's envs
@@ -472,6 +474,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 **({"release_shaping": run["release_shaping"]} if run.get("release_shaping") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
                 **({"stall_clock": run["stall_clock"]} if run.get("stall_clock") else {}),
+                **({"wrench_gain": run["wrench_gain"]} if run.get("wrench_gain") else {}),
                 # the starting model's folder, env steps and file hash (this run's steps come on top of them)
                 **({"init_from": {k: init[k] for k in ("folder", "steps", "sha256")}} if init else {}),
                 "ppo": ppo_kwargs,
@@ -519,7 +522,11 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
         wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
                                 costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
-                                stall_clock=stall_clock)
+                                stall_clock=stall_clock, wrench_gain=wrench_gain)
+        # the warm start's demonstration envs: the same costs and memory, the plain wrench (the script reads it)
+        demo_wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
+                                     costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
+                                     stall_clock=stall_clock) if wrench_gain else wrap
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},
@@ -528,7 +535,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         else:
             env = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs, vec_env_cls=vec_cls,
                                monitor_dir=str(out / "monitor"), monitor_kwargs=monitor_kwargs,
-                               wrapper_class=wrap if (costs or stall_clock) else None)
+                               wrapper_class=wrap if (costs or stall_clock or wrench_gain) else None)
         for rank, t_start in enumerate(t_starts):
             if t_start is not None:
                 env.set_attr("t_start", t_start, indices=[rank])
@@ -584,7 +591,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                 warm_wall = time.perf_counter()
                 model.num_timesteps = warm_start(model, env, args.env, env_kwargs, run["warm_start"], args.seed, out,
                                                  gamma=ppo_kwargs.get("gamma", 0.99), rank_kwargs=rank_kwargs,
-                                                 wrap=wrap)
+                                                 wrap=demo_wrap)
                 warm_wall = time.perf_counter() - warm_wall
                 if model.num_timesteps >= total:
                     print(f"warning: the warm start used {model.num_timesteps} env steps, the whole budget of {total}: "

@@ -44,6 +44,17 @@ observations (the reset's included) with the hand's speed (``OBS["hand_linvel"]`
 nothing but the observation, so it is the policy's own preprocessing: ``train_ppo.py`` wraps the training, warm
 start and training-evaluation envs with it, records it in ``run_config.json``, and ``evaluate_policy.py`` runs the
 plain registered env with the same clock (:class:`StallClock`) in front of the model, reset at every episode.
+
+``WrenchGain`` (config key ``"wrench_gain": {"low": g0, "high": g1}``): not a reward term but a training-time
+augmentation of what the policy feels. Each episode draws one gain ``g`` log-uniformly from ``[low, high]`` and
+multiplies the observation's measured wrench (``OBS["wrench"]``) by it; the physics, the reward, ``info`` and every
+safety cost use the true wrench. What it is for: a policy that gates its release on the force it feels meets, on a
+button twice as stiff as any in training, force and depth pairs it never saw (at 1.9 mm of travel a 1600 N/m button
+pushes back with 3 N, an 800 N/m one with 1.5 N); with ``g`` up to 2 those readings occur in training while the
+dynamics stay those of the training stiffness range. Only PPO's envs get it: the warm start's script reads the wrench
+to act (its demonstrations stay the plain script's), and the training evaluations and ``evaluate_policy.py`` run the
+plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
+reset's seed (0 without one), so a run stays deterministic.
 """
 
 from __future__ import annotations
@@ -228,6 +239,46 @@ class StallClockObservation(gymnasium.Wrapper):
         return self.clock(obs), reward, terminated, truncated, info
 
 
+GAIN_KEYS = ("low", "high")
+
+
+def check_wrench_gain(config: dict[str, Any]) -> dict[str, float]:
+    """``wrench_gain``'s settings, checked: 0 < low <= high, both finite."""
+    settings = _check_settings(config, "wrench_gain", GAIN_KEYS)
+    if not 0.0 < settings["low"] <= settings["high"]:
+        raise SystemExit(f"wrench_gain needs 0 < low <= high, got {config!r}")
+    return settings
+
+
+class WrenchGain(gymnasium.Wrapper):
+    """The observation's wrench times one gain per episode, log-uniform in [low, high] (see the module docstring);
+    reward, info and the env's physics unchanged. ``gain``: the current episode's."""
+
+    def __init__(self, env: gymnasium.Env, low: float, high: float) -> None:
+        super().__init__(env)
+        if not 0.0 < low <= high or not np.isfinite(high):
+            raise ValueError(f"wrench_gain needs 0 < low <= high, got {low!r}, {high!r}")
+        self.low, self.high = float(low), float(high)
+        self._rng: np.random.Generator | None = None
+        self.gain = 1.0
+
+    def _scaled(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.array(obs, copy=True)
+        obs[OBS["wrench"]] *= self.gain
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if seed is not None or self._rng is None:  # its own stream: the env's start states are not touched
+            self._rng = np.random.default_rng([0 if seed is None else int(seed), 0x9A17])
+        self.gain = float(np.exp(self._rng.uniform(np.log(self.low), np.log(self.high))))
+        return self._scaled(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._scaled(obs), reward, terminated, truncated, info
+
+
 def memory_wrapper(stall_clock: dict[str, float] | None):
     """The policy's observation memory as an env wrapper (identity when none is set), for every env whose
     observations reach the network in training: PPO's, the warm start's and the training evaluations'."""
@@ -241,9 +292,11 @@ def memory_wrapper(stall_clock: dict[str, float] | None):
 def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str, float] | None,
                      action_cost: dict[str, float] | None = None,
                      release_shaping: dict[str, float] | None = None, gamma: float = 0.99,
-                     stall_clock: dict[str, float] | None = None):  # fmt: skip
-    """One function that wraps a training env in the configured cost and shaping wrappers and, outermost, the
-    policy's observation memory (identity when none is set); ``gamma``: the discount the shaping uses (PPO's)."""
+                     stall_clock: dict[str, float] | None = None,
+                     wrench_gain: dict[str, float] | None = None):  # fmt: skip
+    """One function that wraps a training env in the configured cost and shaping wrappers, the wrench gain
+    (PPO's envs only, see the module docstring) and, outermost, the policy's observation memory (identity when none
+    is set); ``gamma``: the discount the shaping uses (PPO's)."""
     memory = memory_wrapper(stall_clock)
 
     def wrap(env: gymnasium.Env) -> gymnasium.Env:
@@ -255,6 +308,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
             env = ActionChangeCost(env, **action_cost)
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
+        if wrench_gain:
+            env = WrenchGain(env, **wrench_gain)
         return memory(env)
 
     return wrap
