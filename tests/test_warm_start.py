@@ -613,3 +613,92 @@ def test_a_stall_clock_run_trains_and_evaluates_on_the_plain_env_with_the_same_c
                         str(tmp_path / "stage2"), "--verbose", "0", "--override",
                         json.dumps({**PPO_SMALL, "warm_start": None, "init_from": str(tmp_path / "model_s{seed}")})])
     assert not (tmp_path / "stage2").exists()
+
+
+# -- WrenchGain (config key wrench_gain): a training-time augmentation of the wrench PPO's envs show ---------------
+def test_wrench_gain_scales_only_the_observed_wrench_by_one_log_uniform_gain_per_episode():
+    """Against the plain env stepped with the same actions: the wrapper's observation is the plain one with the
+    wrench rows times the episode's gain, reward and info are the plain env's (the costs read the true wrench), the
+    gain is constant within an episode, log-uniform in [low, high] over many resets, and a seed gives the same gains
+    without touching the env's own start states."""
+    import wrappers
+
+    from impedance_gym.observations import OBS
+
+    wrench = OBS["wrench"]
+    env = wrappers.WrenchGain(gymnasium.make("ButtonPress-v0", stiffness=400.0), 0.5, 2.0)
+    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+    try:
+        script = make_policy("moving-goal", plain)
+        pressed = False
+        for seed in (3, 4):
+            (obs, info), (raw, raw_info) = env.reset(seed=seed), plain.reset(seed=seed)
+            script.reset()
+            gain = env.gain
+            assert 0.5 <= gain <= 2.0
+            while True:
+                assert env.gain == gain
+                assert np.array_equal(np.delete(obs, np.r_[wrench]), np.delete(raw, np.r_[wrench]))
+                assert np.array_equal(obs[wrench], raw[wrench] * gain)
+                pressed = pressed or bool(np.any(raw[wrench][:3] != 0.0))
+                action = script(raw, raw_info)  # the script reads the plain observation
+                obs, reward, term, trunc, info = env.step(action)
+                raw, raw_reward, raw_term, raw_trunc, raw_info = plain.step(action)
+                assert (reward, term, trunc) == (raw_reward, raw_term, raw_trunc)
+                assert info.keys() == raw_info.keys()
+                if term or trunc:
+                    break
+        assert pressed  # the comparison covered contact (a non-zero wrench)
+        gains = []
+        env.reset(seed=11)
+        for _ in range(4000):
+            env.reset()
+            gains.append(env.gain)
+        logs = np.log(gains) / np.log(2.0)  # uniform on [-1, 1] for [0.5, 2]
+        assert logs.min() >= -1.0 and logs.max() <= 1.0
+        for q in (-0.5, 0.0, 0.5):  # the empirical CDF of U(-1, 1) within 3 standard errors (~0.024)
+            assert abs(np.mean(logs < q) - (q + 1) / 2) < 0.024
+        again = wrappers.WrenchGain(gymnasium.make("ButtonPress-v0", stiffness=400.0), 0.5, 2.0)
+        again.reset(seed=11)
+        same = []
+        for _ in range(4000):
+            again.reset()
+            same.append(again.gain)
+        again.close()
+        assert same == gains
+    finally:
+        env.close()
+        plain.close()
+    for bad in ({"low": 0.5}, {"low": 0.0, "high": 2.0}, {"low": 2.0, "high": 0.5}, {"low": 0.5, "high": float("inf")},
+                {"low": True, "high": 2.0}):
+        with pytest.raises(SystemExit, match="wrench_gain"):
+            wrappers.check_wrench_gain(bad)
+
+
+def test_a_wrench_gain_run_wraps_ppos_envs_only(tmp_path, monkeypatch):
+    """train_ppo records the augmentation and wraps each of PPO's envs in it, but not the warm start's demonstration
+    envs (the script acts on the wrench) nor the training evaluation env."""
+    import wrappers
+
+    made = []
+    real_init = wrappers.WrenchGain.__init__
+
+    def counting_init(self, env, low, high):
+        made.append(env.unwrapped)
+        real_init(self, env, low, high)
+
+    monkeypatch.setattr(wrappers.WrenchGain, "__init__", counting_init)
+    gain = {"low": 0.5, "high": 2.0}
+    out = tmp_path / "run"
+    train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "640", "--n-envs", "2", "--out", str(out),
+                    "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override",
+                    json.dumps({**PPO_SMALL, "warm_start": {"episodes": 1, "epochs": 1}, "wrench_gain": gain})])
+    assert json.loads((out / "run_config.json").read_text())["wrench_gain"] == gain
+    assert len(made) == 2  # one per PPO env: no demonstration or evaluation env
+    demos = np.load(out / warm_start.DEMOS_FILE)
+    assert len(demos["obs"]) > 50  # the demonstration ran (a successful episode), unwrapped
+    with pytest.raises(SystemExit, match="wrench_gain"):
+        train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "128", "--n-envs", "2", "--out",
+                        str(tmp_path / "bad"), "--verbose", "0", "--override",
+                        json.dumps({**PPO_SMALL, "warm_start": None, "wrench_gain": {"low": 2.0, "high": 1.0}})])
+    assert not (tmp_path / "bad").exists()
