@@ -78,6 +78,16 @@ def settings(config: dict[str, Any] | bool) -> dict[str, Any]:
     return out
 
 
+def _teacher_observation(env, obs: np.ndarray) -> np.ndarray:
+    """What the script reads: the env's own observation where a training wrapper shows the network another one
+    (``wrappers.WrenchGain.plain_obs``), else ``obs``."""
+    try:
+        plain = env.get_wrapper_attr("plain_obs")
+    except AttributeError:
+        return obs
+    return obs if plain is None else plain
+
+
 def rollout(env, expert, seed: int, learner=None, noise: float = 0.0, rng=None) -> dict[str, Any]:
     """One episode; the expert labels every step, ``learner(obs) -> action`` acts if given (else the expert,
     plus Gaussian noise of std ``noise`` drawn from ``rng``, clipped to [-1, 1]).
@@ -88,7 +98,7 @@ def rollout(env, expert, seed: int, learner=None, noise: float = 0.0, rng=None) 
     observations, labels, rewards = [], [], []
     success = False
     while True:
-        label = np.clip(np.asarray(expert(obs, info), dtype=np.float64), -1.0, 1.0)
+        label = np.clip(np.asarray(expert(_teacher_observation(env, obs), info), dtype=np.float64), -1.0, 1.0)
         observations.append(np.asarray(obs, dtype=np.float64))
         labels.append(label)
         if learner is not None:

@@ -51,9 +51,10 @@ multiplies the observation's measured wrench (``OBS["wrench"]``) by it; the phys
 safety cost use the true wrench. What it is for: a policy that gates its release on the force it feels meets, on a
 button twice as stiff as any in training, force and depth pairs it never saw (at 1.9 mm of travel a 1600 N/m button
 pushes back with 3 N, an 800 N/m one with 1.5 N); with ``g`` up to 2 those readings occur in training while the
-dynamics stay those of the training stiffness range. Only PPO's envs get it: the warm start's script reads the wrench
-to act (its demonstrations stay the plain script's), and the training evaluations and ``evaluate_policy.py`` run the
-plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
+dynamics stay those of the training stiffness range. PPO's envs get it; the warm start's demonstrations only with
+``"demonstrations": true``, and then the script acts on the plain observation (``plain_obs``: a privileged teacher)
+while the network is fitted to the scaled one it will see in PPO; the training evaluations and ``evaluate_policy.py``
+run the plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
 reset's seed (0 without one), so a run stays deterministic.
 """
 
@@ -242,12 +243,19 @@ class StallClockObservation(gymnasium.Wrapper):
 GAIN_KEYS = ("low", "high")
 
 
-def check_wrench_gain(config: dict[str, Any]) -> dict[str, float]:
-    """``wrench_gain``'s settings, checked: 0 < low <= high, both finite."""
-    settings = _check_settings(config, "wrench_gain", GAIN_KEYS)
+def check_wrench_gain(config: dict[str, Any]) -> dict[str, Any]:
+    """``wrench_gain``'s settings, checked: 0 < low <= high, both finite, and the optional ``demonstrations``
+    (true/false, default false: whether the warm start's demonstrations show the scaled wrench too)."""
+    if not isinstance(config, dict):
+        raise SystemExit(f"wrench_gain must be an object with the keys {GAIN_KEYS} (and demonstrations), "
+                         f"got {config!r}")
+    demos = config.get("demonstrations", False)
+    if not isinstance(demos, bool):
+        raise SystemExit(f"wrench_gain.demonstrations must be true or false, got {demos!r}")
+    settings = _check_settings({k: v for k, v in config.items() if k != "demonstrations"}, "wrench_gain", GAIN_KEYS)
     if not 0.0 < settings["low"] <= settings["high"]:
         raise SystemExit(f"wrench_gain needs 0 < low <= high, got {config!r}")
-    return settings
+    return {**settings, "demonstrations": demos}
 
 
 class WrenchGain(gymnasium.Wrapper):
@@ -261,8 +269,10 @@ class WrenchGain(gymnasium.Wrapper):
         self.low, self.high = float(low), float(high)
         self._rng: np.random.Generator | None = None
         self.gain = 1.0
+        self.plain_obs: np.ndarray | None = None
 
     def _scaled(self, obs: np.ndarray) -> np.ndarray:
+        self.plain_obs = np.asarray(obs)  # what the env observed (a privileged teacher reads it, warm_start.rollout)
         obs = np.array(obs, copy=True)
         obs[OBS["wrench"]] *= self.gain
         return obs
@@ -309,7 +319,7 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
         if wrench_gain:
-            env = WrenchGain(env, **wrench_gain)
+            env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"])
         return memory(env)
 
     return wrap

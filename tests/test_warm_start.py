@@ -702,3 +702,38 @@ def test_a_wrench_gain_run_wraps_ppos_envs_only(tmp_path, monkeypatch):
                         str(tmp_path / "bad"), "--verbose", "0", "--override",
                         json.dumps({**PPO_SMALL, "warm_start": None, "wrench_gain": {"low": 2.0, "high": 1.0}})])
     assert not (tmp_path / "bad").exists()
+    made.clear()  # with demonstrations: the warm start's envs (one per training travel) show the scaled wrench too
+    out = tmp_path / "demos"
+    train_ppo.main(["--env", "ButtonPress-v0", "--total-timesteps", "640", "--n-envs", "2", "--out", str(out),
+                    "--eval-freq", "100000", "--checkpoint-freq", "100000", "--verbose", "0", "--override",
+                    json.dumps({**PPO_SMALL, "warm_start": {"episodes": 1, "epochs": 1},
+                                "wrench_gain": {**gain, "demonstrations": True}})])
+    travels = len(json.loads((out / "run_config.json").read_text())["rank_env_kwargs"])
+    assert len(made) == 2 + travels
+    with pytest.raises(SystemExit, match="demonstrations"):
+        wrappers.check_wrench_gain({**gain, "demonstrations": 1})
+
+
+def test_a_demonstration_through_the_wrench_gain_shows_the_network_the_scaled_wrench_and_the_script_the_plain():
+    """warm_start.rollout in a WrenchGain env against the same episode in the plain env: the script's actions (its
+    labels, noise 0) are the same step for step (it reads ``plain_obs``), the recorded observations are the plain
+    ones with the wrench times the episode's gain."""
+    import wrappers
+
+    from impedance_gym.observations import OBS
+
+    wrench = OBS["wrench"]
+    plain = gymnasium.make("ButtonPress-v0", stiffness=300.0)
+    scaled = wrappers.WrenchGain(gymnasium.make("ButtonPress-v0", stiffness=300.0), 1.5, 2.0)
+    try:
+        a = warm_start.rollout(plain, make_policy("moving-goal", plain), seed=21)
+        b = warm_start.rollout(scaled, make_policy("moving-goal", scaled), seed=21)
+        gain = scaled.gain
+        assert a["success"] and b["success"] and 1.5 <= gain <= 2.0
+        assert np.array_equal(a["actions"], b["actions"]) and np.array_equal(a["rewards"], b["rewards"])
+        assert np.array_equal(np.delete(a["obs"], np.r_[wrench], axis=1), np.delete(b["obs"], np.r_[wrench], axis=1))
+        assert np.array_equal(b["obs"][:, wrench], a["obs"][:, wrench] * gain)
+        assert np.abs(a["obs"][:, wrench][:, :3]).max() > 1.0  # the press loads the hand: the scaling is seen
+    finally:
+        plain.close()
+        scaled.close()
