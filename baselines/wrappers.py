@@ -56,6 +56,8 @@ dynamics stay those of the training stiffness range. PPO's envs get it; the warm
 while the network is fitted to the scaled one it will see in PPO; the training evaluations and ``evaluate_policy.py``
 run the plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
 reset's seed (0 without one), so a run stays deterministic.
+No config uses it: five pilots on the button's seeds 2 and 8 each passed one of the two on development seeds
+(baselines/README.md, *Issue 9's targets*).
 """
 
 from __future__ import annotations
