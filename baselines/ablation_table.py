@@ -39,6 +39,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "onetravel": "the stopping rule validating at the default 5 mm travel only (before the two-travel rule): the "
                  "seeds whose choice it changed",
     "freshseeds": "none: fresh seeds 14-17, trained, validated (two travels) and tested after the rule change",
+    "v20": "the stopping rule validating with 20 episodes per value and travel instead of 40 (the matrix's "
+           "choices before): the seeds whose choice it changed",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
     "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "
@@ -70,7 +72,7 @@ from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # no
 
 FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
     "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; torque_cost above 0.95; gamma 0.995, "
-                      "travels 5/7.5/10 mm), stopping rule validated at travels 5 and 10 mm",
+                      "travels 5/7.5/10 mm), stopping rule validated at travels 5 and 10 mm, 40 episodes",
     "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
     "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 

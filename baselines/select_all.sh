@@ -4,7 +4,7 @@
 # writing <run>/selected.json (the reported model of each run, read by summarize_runs.py and export_models.py) and
 # baselines/results/validation/<ENV>_<MODE>.csv. Never looks at the held-out test (seeds 1000..., values outside the
 # range). Two tasks x modes at a time (one per core). About 1 h on 2 cores for the 34 runs (the button's 16 under two
-# travels, ~2-3 min each).
+# travels, ~5 min each at 40 episodes).
 # Usage: bash baselines/select_all.sh [RUNS_DIR]      PYTHON picks the interpreter (default .venv/bin/python)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +13,7 @@ RUNS=${1:-baselines/runs}
 # task: validation values (training range: button 100-800 N/m, knob 2-10, door 5-40 N*m/rad: its second stage,
 # matrix.json; the first stage is validated by run_matrix.py at 5, 10, 20) and episodes
 declare -A VALUES=([ButtonPress-v0]=100,400,800 [KnobTurn-v0]=2,5,10 [DoorOpen-v0]=5,10,20,40)
-declare -A EPISODES=([ButtonPress-v0]=20 [KnobTurn-v0]=10 [DoorOpen-v0]=20)
+declare -A EPISODES=([ButtonPress-v0]=40 [KnobTurn-v0]=10 [DoorOpen-v0]=20)
 # task: validation settings (env kwargs; every value under each): the button at its shortest and longest training
 # travel (5 and 10 mm, configs' rank_env_kwargs), so that a checkpoint that cannot yet press the stiffest training
 # button (800 N/m x 10 mm = 8 N) is not chosen; knob and door: the plain env
