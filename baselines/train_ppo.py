@@ -520,15 +520,15 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         from wrappers import memory_wrapper, training_wrapper
 
         # training-time reward wrappers (baselines/wrappers.py); the evaluation env has none
-        wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
-                                costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
-                                stall_clock=stall_clock, wrench_gain=wrench_gain)
+        def wrapper(gain: dict | None):
+            return training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
+                                    costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
+                                    stall_clock=stall_clock, wrench_gain=gain)
+
+        wrap = wrapper(wrench_gain)
         # the warm start's demonstration envs: the same costs and memory, and the plain wrench unless wrench_gain's
         # demonstrations is set (then the script reads the plain observation, the network is fitted to the scaled one)
-        demo_wrap = training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
-                                     costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
-                                     stall_clock=stall_clock) if wrench_gain and not wrench_gain["demonstrations"] \
-            else wrap
+        demo_wrap = wrapper(None) if wrench_gain and not wrench_gain["demonstrations"] else wrap
 
         if rank_kwargs:  # training-time domain randomisation: env i gets rank_env_kwargs[i % len] on top
             env = vec_cls([_rank_env(env_id, rank, args.seed, {**env_kwargs, **rank_kwargs[rank % len(rank_kwargs)]},

@@ -273,8 +273,10 @@ class WrenchGain(gymnasium.Wrapper):
         self.gain = 1.0
         self.plain_obs: np.ndarray | None = None
 
-    def _scaled(self, obs: np.ndarray) -> np.ndarray:
-        self.plain_obs = np.asarray(obs)  # what the env observed (a privileged teacher reads it, warm_start.rollout)
+    def _observe(self, obs: np.ndarray) -> np.ndarray:
+        """Keep the env's observation as ``plain_obs`` (a privileged teacher reads it, ``warm_start.rollout``) and
+        return a copy with the wrench scaled."""
+        self.plain_obs = np.asarray(obs)
         obs = np.array(obs, copy=True)
         obs[OBS["wrench"]] *= self.gain
         return obs
@@ -284,11 +286,11 @@ class WrenchGain(gymnasium.Wrapper):
         if seed is not None or self._rng is None:  # its own stream: the env's start states are not touched
             self._rng = np.random.default_rng([0 if seed is None else int(seed), 0x9A17])
         self.gain = float(np.exp(self._rng.uniform(np.log(self.low), np.log(self.high))))
-        return self._scaled(obs), info
+        return self._observe(obs), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._scaled(obs), reward, terminated, truncated, info
+        return self._observe(obs), reward, terminated, truncated, info
 
 
 def memory_wrapper(stall_clock: dict[str, float] | None):
@@ -305,7 +307,7 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
                      action_cost: dict[str, float] | None = None,
                      release_shaping: dict[str, float] | None = None, gamma: float = 0.99,
                      stall_clock: dict[str, float] | None = None,
-                     wrench_gain: dict[str, float] | None = None):  # fmt: skip
+                     wrench_gain: dict[str, Any] | None = None):  # fmt: skip
     """One function that wraps a training env in the configured cost and shaping wrappers, the wrench gain
     (PPO's envs only, see the module docstring) and, outermost, the policy's observation memory (identity when none
     is set); ``gamma``: the discount the shaping uses (PPO's)."""
