@@ -18,7 +18,10 @@ Prints, per checkpoint step, how many runs pass, and writes every row to ``--out
 final model) that pass at every validation value, the one with the highest validation success (the smallest
 over values, then the mean), then the largest safety margin, the smallest over values of
 ``min(force bound / force, torque bound / torque)``; if none passes, the one passing at the most values, then
-the same order. ``--rule margin`` is the first matrix's rule (margin straight after passing): it chose a
+the same order. ``--rule success-latest`` breaks a tie on validation success by the latest step instead of the
+margin (every candidate in the tie already keeps issue 9's bounds; the margin prefers the least trained policy,
+and the button's seed 8 chose its 0.05 M checkpoint that way, which stalls on 1600 N/m buttons; baselines/README.md).
+``--rule margin`` is the first matrix's rule (margin straight after passing): it chose a
 checkpoint that only just passed on success (90-95 %) over later ones at 100 %, and that seed then failed the
 held-out success target, so success now ranks first. Later PPO updates can trade safety for speed
 (baselines/README.md), so the last model is not always the best one; the rule is fixed before the test.
@@ -41,6 +44,8 @@ SELECTED_FILE = "selected.json"
 RULES = {  # --rule: its sentence in selected.json
     "success-first": "highest validation success (min, then mean over values), then largest safety margin, among "
                      "checkpoints passing every validation value",
+    "success-latest": "highest validation success (min, then mean over values), then the latest step (the most "
+                      "trained policy), among checkpoints passing every validation value",
     "margin": "largest safety margin among checkpoints passing every validation value",
 }
 
@@ -73,7 +78,8 @@ def select(rows: list[dict], rule: str = "success-first") -> dict:
     """The stopping rule (module docstring) over one run's validation rows; returns the chosen step's summary.
 
     Checkpoints are ranked by (passes every value, values passed, [min success, mean success,] margin, step):
-    the success terms only under ``success-first``; the later step wins a complete tie."""
+    the success terms only under ``success-first`` and ``success-latest``, the margin not under ``success-latest``
+    (the later step wins a tie on success there); the later step wins a complete tie."""
     if rule not in RULES:
         raise ValueError(f"rule must be one of {sorted(RULES)}, got {rule!r}")
     by_step: dict[int, list[dict]] = {}
@@ -83,8 +89,9 @@ def select(rows: list[dict], rule: str = "success-first") -> dict:
     for step, group in by_step.items():
         passed = sum(bool(r["passes"]) for r in group)
         success = [float(r["success_rate"]) for r in group]
-        rank = (min(success), sum(success) / len(success)) if rule == "success-first" else ()
-        scored.append(((passed == len(group), passed, *rank, min(margin(r) for r in group), step), step))
+        rank = (min(success), sum(success) / len(success)) if rule != "margin" else ()
+        safety = () if rule == "success-latest" else (min(margin(r) for r in group),)
+        scored.append(((passed == len(group), passed, *rank, *safety, step), step))
     key, step = max(scored)
     group = by_step[step]
     success = [float(r["success_rate"]) for r in group]

@@ -117,6 +117,30 @@ def test_success_first_ranks_validation_success_before_the_margin():
         validate_checkpoints.select(rows, "fastest")
 
 
+def test_success_latest_breaks_a_tie_on_success_by_the_latest_step_not_the_margin():
+    # steps 100 and 300 pass at 100 % everywhere (100 the gentler), 200 passes at 95 % (the gentlest)
+    rows = [_row(100, 1.0, 0.5), _row(100, 1.0, 0.5),
+            _row(200, 0.5, 0.4, success=0.95), _row(200, 0.5, 0.4),
+            _row(300, 3.0, 1.1), _row(300, 3.0, 1.0)]
+    assert validate_checkpoints.select(rows)["step"] == 100  # success-first: the margin breaks the tie
+    choice = validate_checkpoints.select(rows, "success-latest")
+    assert choice["step"] == 300 and choice["min_success"] == 1.0
+    assert choice["margin"] == pytest.approx(1.2 / 1.1)  # still reported
+    # success still ranks first: a later checkpoint at 95 % loses to an earlier one at 100 %
+    rows += [_row(400, 1.0, 0.5, success=0.95), _row(400, 1.0, 0.5)]
+    assert validate_checkpoints.select(rows, "success-latest")["step"] == 300
+    # and a checkpoint failing a bound never beats one passing everywhere, however late
+    rows += [_row(500, 30.0, 0.9), _row(500, 1.0, 0.9)]
+    assert validate_checkpoints.select(rows, "success-latest")["step"] == 300
+    # with no checkpoint passing everywhere: the most values passed, then success, then the latest
+    fail = [_row(100, 30.0, 1.3), _row(100, 3.0, 1.3),  # 0 of 2 values
+            _row(200, 3.0, 1.3), _row(200, 3.0, 1.0),  # 1 of 2, margin 1.2/1.3
+            _row(300, 30.0, 1.0), _row(300, 3.0, 1.0)]  # 1 of 2, margin 8/30
+    assert validate_checkpoints.select(fail)["step"] == 200
+    assert validate_checkpoints.select(fail, "success-latest")["step"] == 300
+    assert "latest step" in validate_checkpoints.RULES["success-latest"]
+
+
 def test_rows_from_reapplies_a_rule_without_evaluating(tmp_path):
     run = tmp_path / "ButtonPress-v0_goal_delta_s0"
     (run / "checkpoints").mkdir(parents=True)
