@@ -41,6 +41,11 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "freshseeds": "none: fresh seeds 14-17, trained, validated (two travels) and tested after the rule change",
     "v20": "the stopping rule validating with 20 episodes per value and travel instead of 40 (the matrix's "
            "choices before): the seeds whose choice it changed",
+    "latest": "the stopping rule breaking a tie on validation success by the latest step instead of the margin "
+              "(--rule success-latest; committed, tested, not adopted): the untested choices it changed",
+    "fresh40": "none: fresh seeds 18-21, trained, validated (two travels, 40 episodes) and tested under the "
+               "reported rule",
+    "fresh40latest": "fresh seeds 18-21 under --rule success-latest (not adopted), where its choice differs",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
     "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "
