@@ -55,7 +55,9 @@ dynamics stay those of the training stiffness range. PPO's envs get it; the warm
 ``"demonstrations": true``, and then the script acts on the plain observation (``plain_obs``: a privileged teacher)
 while the network is fitted to the scaled one it will see in PPO; the training evaluations and ``evaluate_policy.py``
 run the plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
-reset's seed (0 without one), so a run stays deterministic.
+reset's seed (0 without one), so a run stays deterministic. ``"after_press": true`` scales only the observations
+after the button has latched (``info["pressed"]``): the release phase, where a 1600 N/m button's readings lie outside
+training, while the press is shown its force as measured (a gain during the press taught seed 8 to stop short).
 No config uses it: five pilots on the button's seeds 2 and 8 each passed one of the two on development seeds
 (baselines/README.md, *Issue 9's targets*).
 """
@@ -243,41 +245,52 @@ class StallClockObservation(gymnasium.Wrapper):
 
 
 GAIN_KEYS = ("low", "high")
+GAIN_FLAGS = ("demonstrations", "after_press")  # optional booleans of wrench_gain, false by default
 
 
 def check_wrench_gain(config: dict[str, Any]) -> dict[str, Any]:
     """``wrench_gain``'s settings, checked: 0 < low <= high, both finite, and the optional ``demonstrations``
-    (true/false, default false: whether the warm start's demonstrations show the scaled wrench too)."""
+    (true/false, default false: whether the warm start's demonstrations show the scaled wrench too) and
+    ``after_press`` (true/false, default false: scale only once the button has latched, ``info["pressed"]``)."""
     if not isinstance(config, dict):
-        raise SystemExit(f"wrench_gain must be an object with the keys {GAIN_KEYS} (and demonstrations), "
+        raise SystemExit(f"wrench_gain must be an object with the keys {GAIN_KEYS} (and {GAIN_FLAGS}), "
                          f"got {config!r}")
-    demos = config.get("demonstrations", False)
-    if not isinstance(demos, bool):
-        raise SystemExit(f"wrench_gain.demonstrations must be true or false, got {demos!r}")
-    settings = _check_settings({k: v for k, v in config.items() if k != "demonstrations"}, "wrench_gain", GAIN_KEYS)
+    flags = {}
+    for key in GAIN_FLAGS:
+        flags[key] = config.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise SystemExit(f"wrench_gain.{key} must be true or false, got {flags[key]!r}")
+    settings = _check_settings({k: v for k, v in config.items() if k not in GAIN_FLAGS}, "wrench_gain", GAIN_KEYS)
     if not 0.0 < settings["low"] <= settings["high"]:
         raise SystemExit(f"wrench_gain needs 0 < low <= high, got {config!r}")
-    return {**settings, "demonstrations": demos}
+    return {**settings, **flags}
 
 
 class WrenchGain(gymnasium.Wrapper):
     """The observation's wrench times one gain per episode, log-uniform in [low, high] (see the module docstring);
-    reward, info and the env's physics unchanged. ``gain``: the current episode's."""
+    reward, info and the env's physics unchanged. ``gain``: the current episode's. ``after_press``: only on the
+    observations after the button has latched (``info["pressed"]``, ButtonPress-v0), the release phase; before it
+    the wrench is shown as measured."""
 
-    def __init__(self, env: gymnasium.Env, low: float, high: float) -> None:
+    def __init__(self, env: gymnasium.Env, low: float, high: float, after_press: bool = False) -> None:
         super().__init__(env)
         if not 0.0 < low <= high or not np.isfinite(high):
             raise ValueError(f"wrench_gain needs 0 < low <= high, got {low!r}, {high!r}")
-        self.low, self.high = float(low), float(high)
+        self.low, self.high, self.after_press = float(low), float(high), bool(after_press)
         self._rng: np.random.Generator | None = None
         self.gain = 1.0
         self.plain_obs: np.ndarray | None = None
 
-    def _observe(self, obs: np.ndarray) -> np.ndarray:
+    def _observe(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Keep the env's observation as ``plain_obs`` (a privileged teacher reads it, ``warm_start.rollout``) and
-        return a copy with the wrench scaled."""
+        return a copy with the wrench scaled (under ``after_press`` only once ``info["pressed"]``)."""
         self.plain_obs = np.asarray(obs)
         obs = np.array(obs, copy=True)
+        if self.after_press:
+            if "pressed" not in info:
+                raise ValueError("wrench_gain after_press needs an env whose info has 'pressed' (ButtonPress-v0)")
+            if not info["pressed"]:
+                return obs
         obs[OBS["wrench"]] *= self.gain
         return obs
 
@@ -286,11 +299,11 @@ class WrenchGain(gymnasium.Wrapper):
         if seed is not None or self._rng is None:  # its own stream: the env's start states are not touched
             self._rng = np.random.default_rng([0 if seed is None else int(seed), 0x9A17])
         self.gain = float(np.exp(self._rng.uniform(np.log(self.low), np.log(self.high))))
-        return self._observe(obs), info
+        return self._observe(obs, info), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._observe(obs), reward, terminated, truncated, info
+        return self._observe(obs, info), reward, terminated, truncated, info
 
 
 def memory_wrapper(stall_clock: dict[str, float] | None):
@@ -323,7 +336,7 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
         if wrench_gain:
-            env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"])
+            env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"], wrench_gain.get("after_press", False))
         return memory(env)
 
     return wrap
