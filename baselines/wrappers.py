@@ -58,7 +58,7 @@ run the plain env, so a model trained with it is evaluated exactly as every othe
 reset's seed (0 without one), so a run stays deterministic. ``"after_press": true`` scales only the observations
 after the button has latched (``info["pressed"]``): the release phase, where a 1600 N/m button's readings lie outside
 training, while the press is shown its force as measured (a gain during the press taught seed 8 to stop short).
-No config uses it: five pilots on the button's seeds 2 and 8 each passed one of the two on development seeds
+No config uses it: six pilots on the button's seeds 2 and 8 each passed one of the two on development seeds
 (baselines/README.md, *Issue 9's targets*).
 """
 
