@@ -57,7 +57,9 @@ while the network is fitted to the scaled one it will see in PPO; the training e
 run the plain env, so a model trained with it is evaluated exactly as every other. Its generator is seeded by the first
 reset's seed (0 without one), so a run stays deterministic. ``"after_press": true`` scales only the observations
 after the button has latched (``info["pressed"]``): the release phase, where a 1600 N/m button's readings lie outside
-training, while the press is shown its force as measured (a gain during the press taught seed 8 to stop short).
+training, while the press is shown its force as measured (a gain during the press taught seed 8 to stop short);
+``"goal": true`` scales the goal's offset from the hand by the same gain (force over K_P in the static balance), so
+that wrench and offset together read as a button ``g`` times as stiff at the same travel.
 No config uses it: six pilots on the button's seeds 2 and 8 each passed one of the two on development seeds
 (baselines/README.md, *Issue 9's targets*).
 """
@@ -245,13 +247,15 @@ class StallClockObservation(gymnasium.Wrapper):
 
 
 GAIN_KEYS = ("low", "high")
-GAIN_FLAGS = ("demonstrations", "after_press")  # optional booleans of wrench_gain, false by default
+GAIN_FLAGS = ("demonstrations", "after_press", "goal")  # optional booleans of wrench_gain, false by default
 
 
 def check_wrench_gain(config: dict[str, Any]) -> dict[str, Any]:
     """``wrench_gain``'s settings, checked: 0 < low <= high, both finite, and the optional ``demonstrations``
     (true/false, default false: whether the warm start's demonstrations show the scaled wrench too) and
-    ``after_press`` (true/false, default false: scale only once the button has latched, ``info["pressed"]``)."""
+    ``after_press`` (true/false, default false: scale only once the button has latched, ``info["pressed"]``) and
+    ``goal`` (true/false, default false: scale the goal's position relative to the hand, ``OBS["goal_rel_pos"]``, by
+    the same gain)."""
     if not isinstance(config, dict):
         raise SystemExit(f"wrench_gain must be an object with the keys {GAIN_KEYS} (and {GAIN_FLAGS}), "
                          f"got {config!r}")
@@ -270,20 +274,24 @@ class WrenchGain(gymnasium.Wrapper):
     """The observation's wrench times one gain per episode, log-uniform in [low, high] (see the module docstring);
     reward, info and the env's physics unchanged. ``gain``: the current episode's. ``after_press``: only on the
     observations after the button has latched (``info["pressed"]``, ButtonPress-v0), the release phase; before it
-    the wrench is shown as measured."""
+    the wrench is shown as measured. ``goal``: the goal's position relative to the hand is scaled with the wrench
+    (in the impedance law's static balance the offset is the force over K_P, so both together read as a button
+    ``gain`` times as stiff at the same travel)."""
 
-    def __init__(self, env: gymnasium.Env, low: float, high: float, after_press: bool = False) -> None:
+    def __init__(self, env: gymnasium.Env, low: float, high: float, after_press: bool = False,
+                 goal: bool = False) -> None:
         super().__init__(env)
         if not 0.0 < low <= high or not np.isfinite(high):
             raise ValueError(f"wrench_gain needs 0 < low <= high, got {low!r}, {high!r}")
-        self.low, self.high, self.after_press = float(low), float(high), bool(after_press)
+        self.low, self.high, self.after_press, self.goal = float(low), float(high), bool(after_press), bool(goal)
         self._rng: np.random.Generator | None = None
         self.gain = 1.0
         self.plain_obs: np.ndarray | None = None
 
     def _observe(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """Keep the env's observation as ``plain_obs`` (a privileged teacher reads it, ``warm_start.rollout``) and
-        return a copy with the wrench scaled (under ``after_press`` only once ``info["pressed"]``)."""
+        return a copy with the wrench (and under ``goal`` the goal offset) scaled (under ``after_press`` only once
+        ``info["pressed"]``)."""
         self.plain_obs = np.asarray(obs)
         obs = np.array(obs, copy=True)
         if self.after_press:
@@ -292,6 +300,8 @@ class WrenchGain(gymnasium.Wrapper):
             if not info["pressed"]:
                 return obs
         obs[OBS["wrench"]] *= self.gain
+        if self.goal:
+            obs[OBS["goal_rel_pos"]] *= self.gain
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -336,7 +346,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
         if wrench_gain:
-            env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"], wrench_gain.get("after_press", False))
+            env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"], wrench_gain.get("after_press", False),
+                             wrench_gain.get("goal", False))
         return memory(env)
 
     return wrap

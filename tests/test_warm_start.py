@@ -676,45 +676,50 @@ def test_wrench_gain_scales_only_the_observed_wrench_by_one_log_uniform_gain_per
 
 
 def test_wrench_gain_after_press_scales_the_wrench_only_once_the_button_has_latched():
-    """after_press: against the plain env stepped with the script's actions, the wrench is shown as measured up to
-    the latch and times the episode's gain on every observation from the step info["pressed"] turns true; an env
+    """after_press: against the plain env stepped with the script's actions, the wrench (with goal=True the goal
+    offset too) is shown as measured up to the latch and times the episode's gain on every observation from the
+    step info["pressed"] turns true, the rest of the observation unchanged; an env
     without "pressed" in its info is refused; check_wrench_gain takes the flag as a boolean only."""
     import wrappers
 
     from impedance_gym.observations import OBS
 
-    wrench = OBS["wrench"]
-    env = wrappers.WrenchGain(gymnasium.make("ButtonPress-v0", stiffness=400.0), 1.5, 2.0, after_press=True)
-    plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
-    try:
-        script = make_policy("moving-goal", plain)
-        (obs, info), (raw, raw_info) = env.reset(seed=5), plain.reset(seed=5)
-        script.reset()
-        before = after = 0
-        while True:
-            assert np.array_equal(np.delete(obs, np.r_[wrench]), np.delete(raw, np.r_[wrench]))
-            if raw_info["pressed"]:
-                assert np.array_equal(obs[wrench], raw[wrench] * env.gain)
-                after += bool(np.any(raw[wrench][:3] != 0.0))
-            else:
-                assert np.array_equal(obs[wrench], raw[wrench])
-                before += bool(np.any(raw[wrench][:3] != 0.0))
-            action = script(raw, raw_info)
-            obs, reward, term, trunc, info = env.step(action)
-            raw, raw_reward, raw_term, raw_trunc, raw_info = plain.step(action)
-            assert (reward, term, trunc) == (raw_reward, raw_term, raw_trunc)
-            if term or trunc:
-                break
-        assert raw_info["is_success"] and before > 0 and after > 0  # contact on both sides of the latch
-    finally:
-        env.close()
-        plain.close()
+    for goal in (False, True):  # goal: the goal offset is scaled with the wrench
+        scaled = np.r_[OBS["wrench"], OBS["goal_rel_pos"]] if goal else np.r_[OBS["wrench"]]
+        env = wrappers.WrenchGain(gymnasium.make("ButtonPress-v0", stiffness=400.0), 1.5, 2.0, after_press=True,
+                                  goal=goal)
+        plain = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+        try:
+            script = make_policy("moving-goal", plain)
+            (obs, info), (raw, raw_info) = env.reset(seed=5), plain.reset(seed=5)
+            script.reset()
+            before = after = 0
+            while True:
+                assert np.array_equal(np.delete(obs, scaled), np.delete(raw, scaled))
+                contact = bool(np.any(raw[OBS["wrench"]][:3] != 0.0))
+                if raw_info["pressed"]:
+                    assert np.array_equal(obs[scaled], raw[scaled] * env.gain)
+                    after += contact
+                else:
+                    assert np.array_equal(obs[scaled], raw[scaled])
+                    before += contact
+                action = script(raw, raw_info)
+                obs, reward, term, trunc, info = env.step(action)
+                raw, raw_reward, raw_term, raw_trunc, raw_info = plain.step(action)
+                assert (reward, term, trunc) == (raw_reward, raw_term, raw_trunc)
+                if term or trunc:
+                    break
+            assert raw_info["is_success"] and before > 0 and after > 0  # contact on both sides of the latch
+        finally:
+            env.close()
+            plain.close()
     knob = wrappers.WrenchGain(gymnasium.make("KnobTurn-v0"), 1.0, 2.0, after_press=True)
     with pytest.raises(ValueError, match="pressed"):
         knob.reset(seed=0)
     knob.close()
     assert wrappers.check_wrench_gain({"low": 1.0, "high": 2.0, "after_press": True})["after_press"] is True
     assert wrappers.check_wrench_gain({"low": 1.0, "high": 2.0})["after_press"] is False
+    assert wrappers.check_wrench_gain({"low": 1.0, "high": 2.0, "goal": True})["goal"] is True
     with pytest.raises(SystemExit, match="after_press"):
         wrappers.check_wrench_gain({"low": 1.0, "high": 2.0, "after_press": 1})
 
@@ -727,9 +732,9 @@ def test_a_wrench_gain_run_wraps_ppos_envs_only(tmp_path, monkeypatch):
     made = []
     real_init = wrappers.WrenchGain.__init__
 
-    def counting_init(self, env, low, high, after_press=False):
+    def counting_init(self, env, low, high, after_press=False, goal=False):
         made.append(env.unwrapped)
-        real_init(self, env, low, high, after_press)
+        real_init(self, env, low, high, after_press, goal)
 
     monkeypatch.setattr(wrappers.WrenchGain, "__init__", counting_init)
     gain = {"low": 0.5, "high": 2.0}
