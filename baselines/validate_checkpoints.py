@@ -20,7 +20,8 @@ over values, then the mean), then the largest safety margin, the smallest over v
 ``min(force bound / force, torque bound / torque)``; if none passes, the one passing at the most values, then
 the same order. ``--rule success-latest`` breaks a tie on validation success by the latest step instead of the
 margin (every candidate in the tie already keeps issue 9's bounds; the margin prefers the least trained policy,
-and the button's seed 8 chose its 0.05 M checkpoint that way, which stalls on 1600 N/m buttons; baselines/README.md).
+and the button's seed 8 chose its 0.05 M checkpoint that way, which stalls on 1600 N/m buttons). Tried on the
+button and not adopted: it fixed seed 8 and cost seed 2 the 1600 N/m torque bound (baselines/README.md).
 ``--rule margin`` is the first matrix's rule (margin straight after passing): it chose a
 checkpoint that only just passed on success (90-95 %) over later ones at 100 %, and that seed then failed the
 held-out success target, so success now ranks first. Later PPO updates can trade safety for speed
