@@ -35,7 +35,8 @@ ACTION_MODES = ("goal_delta", "goal_absolute", "variable_impedance")
 # keys of a config file that are not PPO constructor arguments
 RUN_KEYS = ("n_envs", "total_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_kwargs",
             "torch_threads", "normalize", "vec_env", "warm_start", "rank_env_kwargs", "force_cost",
-            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping", "stall_clock", "wrench_gain")
+            "torque_cost", "action_cost", "bc_anchor", "init_from", "release_shaping", "stall_clock", "wrench_gain",
+            "press_speed_cost")
 VEC_ENVS = ("subproc", "dummy")
 VECNORMALIZE_FILE = "vecnormalize.pkl"  # VecNormalize statistics saved next to the models
 RUN_FILE = "run.json"  # status of the run: running / stopped / finished, sessions, last checkpoint
@@ -450,6 +451,10 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         if args.env.split(":")[-1] != "ButtonPress-v0":
             raise SystemExit(f"release_shaping is for ButtonPress-v0 only, not {args.env}")
         costs["release_shaping"] = check_release_shaping(run["release_shaping"])
+    if run.get("press_speed_cost"):
+        if args.env.split(":")[-1] != "ButtonPress-v0":
+            raise SystemExit(f"press_speed_cost is for ButtonPress-v0 only, not {args.env}")
+        costs["press_speed_cost"] = check_force_cost(run["press_speed_cost"], "press_speed_cost")
     # the policy's observation memory (not a reward term): the training, warm start and evaluation envs get it
     stall_clock = check_stall_clock(run["stall_clock"]) if run.get("stall_clock") else None
     # what PPO's envs show of the wrench (a training-time augmentation; demonstrations and evaluations: the plain one)
@@ -472,6 +477,7 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
                                                          if run.get("torque_cost") else {}),
                 **({"action_cost": run["action_cost"]} if run.get("action_cost") else {}),
                 **({"release_shaping": run["release_shaping"]} if run.get("release_shaping") else {}),
+                **({"press_speed_cost": run["press_speed_cost"]} if run.get("press_speed_cost") else {}),
                 **({"bc_anchor": run["bc_anchor"]} if run.get("bc_anchor") else {}),
                 **({"stall_clock": run["stall_clock"]} if run.get("stall_clock") else {}),
                 **({"wrench_gain": run["wrench_gain"]} if run.get("wrench_gain") else {}),
@@ -523,7 +529,8 @@ def main(argv: list[str] | None = None, callbacks: list | None = None) -> Path:
         def wrapper(gain: dict | None):
             return training_wrapper(costs.get("force_cost"), costs.get("torque_cost"), costs.get("action_cost"),
                                     costs.get("release_shaping"), gamma=ppo_kwargs.get("gamma", 0.99),
-                                    stall_clock=stall_clock, wrench_gain=gain)
+                                    stall_clock=stall_clock, wrench_gain=gain,
+                                    press_speed_cost=costs.get("press_speed_cost"))
 
         wrap = wrapper(wrench_gain)
         # the warm start's demonstration envs: the same costs and memory, and the plain wrench unless wrench_gain's

@@ -22,6 +22,15 @@ step: the button's learned release right after the ``pressed`` latch (z from -0.
 one-step torque spike that a per-step torque cost charges at most once. No config uses it: piloted on the button,
 it made the policies keep pushing after the latch (baselines/README.md, *Issue 9's targets*).
 
+``PressSpeedCost`` (ButtonPress-v0 only): the same bounded form on the hand's speed into the button (m/s, the
+observation's ``hand_linvel`` along the press axis) on the steps the cap has moved 70 % of its travel or more and
+the ``pressed`` latch has not yet come, in ``info["reward_press_speed"]``; config key ``"press_speed_cost"``. What
+it is for: the button's learned presses reach the end of the travel at up to 0.024 m/s where the scripted moving
+goal is at most at 0.013 (200 N/m; 0.018 on its softest, longest training button, 100 N/m x 10 mm), and the
+cap's end stop then decelerates the hand in one step, joint S1's torque spike at the latch (1.21-1.26 of the peaks
+at 200 N/m for the seventh wrench-gain pilot's seed 2; halving the press action over the last 1.5 mm takes it to
+1.08-1.13 and the spike stays whatever the action after the latch is; baselines/README.md). No config uses it.
+
 ``ButtonReleaseShaping`` (ButtonPress-v0 only): potential-based shaping (Ng, Harada and Russell 1999) towards
 taking the goal back out of the button once it has been pressed, ``Phi(s) = -weight * pressed * min(1, max(0,
 depth) / scale)`` with ``depth = (x_d - cap top at rest) . press axis`` (m: how far the goal lies inside the
@@ -127,6 +136,31 @@ class TorqueRatioCost(_BoundedCost):
 
     QUANTITY = "step_torque_ratio"
     INFO_KEY = "reward_torque_ratio"
+
+
+class PressSpeedCost(_BoundedCost):
+    """A bounded cost on the hand's speed into the button over the last part of the travel, before the latch
+    (ButtonPress-v0 only; see the module docstring)."""
+
+    INFO_KEY = "reward_press_speed"
+    NEAR_END = 0.7  # charged once the cap has moved this fraction of its full travel
+
+    def __init__(self, env: gymnasium.Env, threshold: float, scale: float, weight: float) -> None:
+        from impedance_gym.tasks.button import ButtonPressTask
+
+        if not isinstance(getattr(env.unwrapped, "task", None), ButtonPressTask):
+            raise ValueError("press_speed_cost is for ButtonPress-v0 only")
+        super().__init__(env, threshold, scale, weight)
+        self._speed = 0.0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        task = self.env.unwrapped.task
+        near_end = task.button_travel >= self.NEAR_END * task.travel and not info["pressed"]
+        self._speed = float(np.asarray(obs)[OBS["hand_linvel"]] @ task.button_axis) if near_end else 0.0
+        cost = self.weight * min(1.0, max(0.0, self._speed - self.threshold) / self.scale)
+        info[self.INFO_KEY] = cost
+        return obs, float(reward) - cost, terminated, truncated, info
 
 
 class ActionChangeCost(_BoundedCost):
@@ -330,7 +364,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
                      action_cost: dict[str, float] | None = None,
                      release_shaping: dict[str, float] | None = None, gamma: float = 0.99,
                      stall_clock: dict[str, float] | None = None,
-                     wrench_gain: dict[str, Any] | None = None):  # fmt: skip
+                     wrench_gain: dict[str, Any] | None = None,
+                     press_speed_cost: dict[str, float] | None = None):  # fmt: skip
     """One function that wraps a training env in the configured cost and shaping wrappers, the wrench gain
     (PPO's envs only, see the module docstring) and, outermost, the policy's observation memory (identity when none
     is set); ``gamma``: the discount the shaping uses (PPO's)."""
@@ -345,6 +380,8 @@ def training_wrapper(force_cost: dict[str, float] | None, torque_cost: dict[str,
             env = ActionChangeCost(env, **action_cost)
         if release_shaping:
             env = ButtonReleaseShaping(env, gamma=gamma, **release_shaping)
+        if press_speed_cost:
+            env = PressSpeedCost(env, **press_speed_cost)
         if wrench_gain:
             env = WrenchGain(env, wrench_gain["low"], wrench_gain["high"], wrench_gain.get("after_press", False),
                              wrench_gain.get("goal", False))

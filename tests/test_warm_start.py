@@ -17,6 +17,7 @@ pytest.importorskip("torch", reason=_NEEDS)
 pytest.importorskip("stable_baselines3", reason=_NEEDS)
 
 import gymnasium  # noqa: E402
+import mujoco  # noqa: E402
 
 import impedance_gym  # noqa: E402, F401
 from impedance_gym.evaluation.episodes import run_episode  # noqa: E402
@@ -513,6 +514,55 @@ def test_release_shaping_settings_and_task_are_checked(tmp_path):
                         "--verbose", "0", "--override", json.dumps({**PPO_SMALL, "warm_start": None,
                                                                     "release_shaping": {"weight": 1, "scale": 1}})])
     assert not out.exists()
+
+
+# -- PressSpeedCost (config key press_speed_cost) ----------------------------------------------------------------
+def test_press_speed_cost_charges_the_hands_speed_into_the_moving_cap_before_the_latch():
+    """Against the plain env stepped with the same actions: the cost is the bounded form of the hand's speed along
+    the press axis (from the world state: the hand's linear velocity and the button axis), charged only on steps
+    with the cap at 70 % of its travel or more and not yet latched; the script (at most 0.018 m/s there, on its
+    softest and longest training button) costs nothing with threshold 0.018, a press with its goal increments
+    2.5 times the script's before the latch does, and the reward is the plain reward minus the cost, step for
+    step."""
+    import wrappers
+
+    threshold, scale, weight = 0.018, 0.01, 2.0
+    for (k, travel, boost), charged in (((100.0, 0.01, 1.0), False), ((200.0, 0.005, 1.0), False),
+                                        ((200.0, 0.005, 2.5), True)):
+        env = wrappers.training_wrapper(None, None, None, None, press_speed_cost={
+            "threshold": threshold, "scale": scale, "weight": weight})(
+            gymnasium.make("ButtonPress-v0", stiffness=k, travel=travel))
+        plain = gymnasium.make("ButtonPress-v0", stiffness=k, travel=travel)
+        try:
+            policy = make_policy("moving-goal", plain)
+            (obs, info), (raw, raw_info) = env.reset(seed=3), plain.reset(seed=3)
+            costs, in_press = [], 0
+            while True:
+                action = np.array(policy(raw, raw_info), dtype=float)
+                if not raw_info["pressed"]:
+                    action[:3] *= boost
+                obs, reward, term, trunc, info = env.step(action)
+                raw, raw_reward, raw_term, raw_trunc, raw_info = plain.step(action)
+                task = plain.unwrapped.task
+                pressing = task.button_travel >= 0.7 * travel and not raw_info["pressed"]
+                sim = plain.unwrapped.sim
+                twist = np.empty(6)  # (angular, linear) of the hand site, world frame, from MuJoCo
+                mujoco.mj_objectVelocity(sim.model, sim.data, mujoco.mjtObj.mjOBJ_SITE, sim.arm.ee_site, twist, 0)
+                speed = float(twist[3:] @ task.button_axis) if pressing else 0.0
+                expected = weight * min(1.0, max(0.0, speed - threshold) / scale)
+                assert info["reward_press_speed"] == pytest.approx(expected, abs=1e-12)
+                assert reward == pytest.approx(raw_reward - expected, abs=1e-12)
+                in_press += pressing
+                costs.append(expected)
+                if term or trunc:
+                    break
+            assert in_press > 0 and raw_info["pressed"]  # the comparison covered the press
+            assert (max(costs) > 0.0) == charged
+        finally:
+            env.close()
+            plain.close()
+    with pytest.raises(ValueError, match="ButtonPress-v0 only"):
+        wrappers.PressSpeedCost(gymnasium.make("KnobTurn-v0"), 0.015, 0.01, 1.0)
 
 
 # -- StallClockObservation (config key stall_clock): the policy's observation memory ------------------------------
