@@ -69,8 +69,8 @@ after the button has latched (``info["pressed"]``): the release phase, where a 1
 training, while the press is shown its force as measured (a gain during the press taught seed 8 to stop short);
 ``"goal": true`` scales the goal's offset from the hand by the same gain (force over K_P in the static balance), so
 that wrench and offset together read as a button ``g`` times as stiff at the same travel.
-No config uses it: eight pilots on the button's seeds 2 and 8 (and 4) each passed some of them on development seeds
-(baselines/README.md, *Issue 9's targets*).
+No config uses it: of nine pilots on the button's seeds 2 and 8 (and 4), one (with ``PressSpeedCost``) passed both
+on development seeds and then 7 of 10 seeds on the held-out test (baselines/README.md, *Issue 9's targets*).
 """
 
 from __future__ import annotations
