@@ -102,6 +102,14 @@ def check_force_cost(config: dict[str, Any], name: str = "force_cost") -> dict[s
     return _check_settings(config, name, KEYS)
 
 
+def _require_button(env: gymnasium.Env, what: str) -> None:
+    """ValueError unless ``env`` is ButtonPress-v0 (a wrapper that reads the button's latch, travel and axis)."""
+    from impedance_gym.tasks.button import ButtonPressTask
+
+    if not isinstance(getattr(env.unwrapped, "task", None), ButtonPressTask):
+        raise ValueError(f"{what} is for ButtonPress-v0 only (it reads the button's latch and axis)")
+
+
 class _BoundedCost(gymnasium.Wrapper):
     """Subtract ``weight * min(1, max(0, x - threshold) / scale)`` from the reward, x the step's ``QUANTITY`` of the
     env's simulation (``value``), and report the cost in ``info[INFO_KEY]``."""
@@ -113,12 +121,13 @@ class _BoundedCost(gymnasium.Wrapper):
         super().__init__(env)
         self.threshold, self.scale, self.weight = float(threshold), float(scale), float(weight)
 
-    def value(self, action) -> float:
+    def value(self, action, obs, info) -> float:
+        """The step's quantity, from the action taken, the observation after it and its info."""
         return float(getattr(self.env.unwrapped.sim, self.QUANTITY))
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        value = self.value(action)
+        value = self.value(action, obs, info)
         cost = self.weight * min(1.0, max(0.0, value - self.threshold) / self.scale)
         info[self.INFO_KEY] = cost
         return obs, float(reward) - cost, terminated, truncated, info
@@ -146,21 +155,14 @@ class PressSpeedCost(_BoundedCost):
     NEAR_END = 0.7  # charged once the cap has moved this fraction of its full travel
 
     def __init__(self, env: gymnasium.Env, threshold: float, scale: float, weight: float) -> None:
-        from impedance_gym.tasks.button import ButtonPressTask
-
-        if not isinstance(getattr(env.unwrapped, "task", None), ButtonPressTask):
-            raise ValueError("press_speed_cost is for ButtonPress-v0 only")
+        _require_button(env, "press_speed_cost")
         super().__init__(env, threshold, scale, weight)
-        self._speed = 0.0
 
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
+    def value(self, action, obs, info) -> float:
         task = self.env.unwrapped.task
-        near_end = task.button_travel >= self.NEAR_END * task.travel and not info["pressed"]
-        self._speed = float(np.asarray(obs)[OBS["hand_linvel"]] @ task.button_axis) if near_end else 0.0
-        cost = self.weight * min(1.0, max(0.0, self._speed - self.threshold) / self.scale)
-        info[self.INFO_KEY] = cost
-        return obs, float(reward) - cost, terminated, truncated, info
+        if task.button_travel < self.NEAR_END * task.travel or info["pressed"]:
+            return 0.0
+        return float(np.asarray(obs)[OBS["hand_linvel"]] @ task.button_axis)
 
 
 class ActionChangeCost(_BoundedCost):
@@ -177,7 +179,7 @@ class ActionChangeCost(_BoundedCost):
         self._previous = np.zeros(self.GOAL_PART)
         return self.env.reset(**kwargs)
 
-    def value(self, action) -> float:
+    def value(self, action, obs, info) -> float:
         goal = np.clip(np.asarray(action, dtype=float)[: self.GOAL_PART], -1.0, 1.0)
         change = float(np.max(np.abs(goal - self._previous)))
         self._previous = goal
@@ -199,10 +201,7 @@ class ButtonReleaseShaping(gymnasium.Wrapper):
 
     def __init__(self, env: gymnasium.Env, weight: float, scale: float, gamma: float) -> None:
         super().__init__(env)
-        from impedance_gym.tasks.button import ButtonPressTask
-
-        if not isinstance(getattr(env.unwrapped, "task", None), ButtonPressTask):
-            raise ValueError("release_shaping is for ButtonPress-v0 only (it reads the button's latch and axis)")
+        _require_button(env, "release_shaping")
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {gamma!r}")
         self.weight, self.scale, self.gamma = float(weight), float(scale), float(gamma)
