@@ -70,8 +70,8 @@ def env_kwargs_for(action_mode: str, stiffness: tuple[float, float] | None, extr
 
 def check_env_variants(env_id: str, env_kwargs: dict, rank_kwargs: list | None, warm: dict | bool | None) -> None:
     """Build (and close) the env of every kwargs variant the run will use -- each ``rank_env_kwargs`` entry, and
-    with the warm start's own ``env_kwargs`` on top -- so a wrong kwarg stops the run with a clear message before
-    its folder is written or any env step is taken."""
+    with the warm start's own ``env_kwargs`` on top -- and the warm start's teacher on each, so a wrong kwarg or
+    teacher name stops the run with a clear message before its folder is written or any env step is taken."""
     import gymnasium
 
     import impedance_gym  # noqa: F401
@@ -88,9 +88,19 @@ def check_env_variants(env_id: str, env_kwargs: dict, rank_kwargs: list | None, 
             variants += [{**kw, **extra} for kw in variants]
     for kwargs in variants:
         try:
-            gymnasium.make(env_id.split(":")[-1], **kwargs).close()
+            env = gymnasium.make(env_id.split(":")[-1], **kwargs)
         except (TypeError, ValueError) as err:
             raise SystemExit(f"{env_id} does not take the env kwargs {kwargs}: {err}") from None
+        try:
+            if warm:
+                from teachers import make_teacher
+
+                try:
+                    make_teacher(settings(warm)["policy"], env)
+                except ValueError as err:
+                    raise SystemExit(f"warm_start: policy: {err}") from None
+        finally:
+            env.close()
 
 
 def resolve_init_from(spec: str, env_id: str, action_mode: str, seed: int, normalize: bool,

@@ -3,7 +3,8 @@
 Training-time only: the demonstrations come from the *training* env (the same kwargs PPO trains on: its
 stiffness range, its reward; a config's ``warm_start.env_kwargs`` can widen them for the demonstrations alone,
 e.g. stiffer doors than PPO trains on, so that the clone sees states PPO's range never reaches), labelled by a
-scripted policy of the package (``moving-goal`` for the button, the grasping scripts for knob and door), which
+scripted policy of the package (``moving-goal`` for the button, the grasping scripts for knob and door) or a
+teacher of ``baselines/teachers.py`` (``moving-goal-latch``: the button's script retracting on the latch), which
 reads only the observation and the robot's own
 ``info["max_torque_ratio"]``, never a hidden property. Nothing here changes the env that
 ``evaluate_policy.py`` evaluates (the plain registered id).
@@ -38,7 +39,7 @@ import numpy as np
 
 DEMO_SEED_BASE = 3_000_000  # demonstration episode seeds: far from the training (seed + rank) and eval seeds
 DEFAULTS: dict[str, Any] = {
-    "policy": "moving-goal",  # the scripted policy that labels
+    "policy": "moving-goal",  # the scripted policy (or teachers.TEACHERS entry) that labels
     "episodes": 40,  # script-driven episodes
     "noise": 0.1,  # std of Gaussian noise added to the script's action while it drives (DART); labels stay clean
     "dagger_rounds": 0,  # learner-driven rounds (off: on the button they made the fit worse, baselines/README.md)
@@ -194,9 +195,9 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
     import gymnasium
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
+    from teachers import make_teacher
 
     import impedance_gym  # noqa: F401
-    from impedance_gym.policies import make_policy
 
     cfg = settings(config)
     started = time.perf_counter()
@@ -206,7 +207,7 @@ def warm_start(model, venv, env_id: str, env_kwargs: dict[str, Any], config: dic
     envs = [gymnasium.make(env_id.split(":")[-1], **kw) for kw in variants]
     if wrap is not None:
         envs = [wrap(e) for e in envs]
-    experts = [make_policy(cfg["policy"], e) for e in envs]
+    experts = [make_teacher(cfg["policy"], e) for e in envs]
     norm = venv if isinstance(venv, VecNormalize) else None
     next_seed = DEMO_SEED_BASE + 10_000 * int(seed)
     record: dict[str, Any] = {"settings": cfg, "rounds": []}

@@ -21,12 +21,15 @@ import mujoco  # noqa: E402
 
 import impedance_gym  # noqa: E402, F401
 from impedance_gym.evaluation.episodes import run_episode  # noqa: E402
+from impedance_gym.observations import OBS  # noqa: E402
 from impedance_gym.policies import make_policy  # noqa: E402
+from impedance_gym.tasks.button import BUTTON_OBS  # noqa: E402
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
 sys.path.insert(0, str(BASELINES))
 
 import evaluate_policy  # noqa: E402
+import teachers  # noqa: E402
 import train_ppo  # noqa: E402
 import warm_start  # noqa: E402
 
@@ -244,8 +247,6 @@ def test_rank_env_kwargs_and_the_force_cost_reach_the_training_envs_only(tmp_pat
     record = json.loads((out / "warm_start.json").read_text())
     assert record["rounds"][0]["episodes"] == 2  # one demonstration in each travel variant, both at 15 mm
     assert record["rounds"][0]["success"] == 1.0 and record["settings"]["env_kwargs"] == {"travel": 0.015}
-    from impedance_gym.tasks.button import BUTTON_OBS
-
     demo_travel = np.load(out / warm_start.DEMOS_FILE)["obs"][:, BUTTON_OBS["button_travel"]]
     assert demo_travel.max() >= 0.95 * 0.015 > 0.01
     config = json.loads((out / "run_config.json").read_text())
@@ -291,6 +292,7 @@ def test_action_change_cost_charges_the_step_to_step_change_of_the_goal_part(tmp
     ({"warm_start": {"episodes": 1, "env_kwargs": {"bogus": 1}}}, "bogus"),
     ({"rank_env_kwargs": [{"travel": 0.005}, {"travel": 0.5}]}, "travel"),
     ({"rank_env_kwargs": {"travel": 0.005}}, "list of objects"),
+    ({"warm_start": {"episodes": 1, "policy": "moving-goal-typo"}}, "moving-goal-latch"),
 ])
 def test_a_wrong_env_kwarg_of_any_variant_stops_the_run_before_its_folder_is_written(tmp_path, override, match):
     out = tmp_path / "run"
@@ -836,3 +838,79 @@ def test_a_demonstration_through_the_wrench_gain_shows_the_network_the_scaled_wr
     finally:
         plain.close()
         scaled.close()
+
+
+# -- the warm start's teachers (baselines/teachers.py) -------------------------------------------------------------
+
+
+def _labelled(env, policy, seed):
+    """(observation, action, phase after acting) of every step of one episode, ``policy`` acting."""
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    steps = []
+    while True:
+        action = policy(obs, info)
+        steps.append((obs, action, policy.phase))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return steps, info
+
+
+@pytest.mark.parametrize("stiffness, travel", [(100.0, 0.005), (800.0, 0.01), (1600.0, 0.005)])
+def test_the_latch_teacher_is_the_script_until_the_latch_and_retracts_on_it(stiffness, travel):
+    """Before the latch the two teachers act alike step for step; the thesis's script goes on pressing after it on
+    some steps (its retract waits for the sensed end of travel), the latch teacher retracts on the first latched
+    observation and on every one after it; both succeed, the latch teacher pressing no harder."""
+    env = gymnasium.make("ButtonPress-v0", stiffness=stiffness, travel=travel)
+    try:
+        script, script_info = _labelled(env, make_policy("moving-goal", env), 5)
+        latch, latch_info = _labelled(env, teachers.make_teacher("moving-goal-latch", env), 5)
+        first = next(i for i, (obs, _, _) in enumerate(latch) if obs[BUTTON_OBS["pressed"]] > 0.5)
+        for (o1, a1, _), (o2, a2, _) in zip(script[:first], latch[:first], strict=True):
+            np.testing.assert_array_equal(o1, o2)
+            np.testing.assert_array_equal(a1, a2)
+        assert all(phase == 3 for _, _, phase in latch[first:])
+        assert any(phase == 2 for obs, _, phase in script if obs[BUTTON_OBS["pressed"]] > 0.5)
+        assert script_info["is_success"] and latch_info["is_success"]
+        force = OBS["wrench"].start, OBS["wrench"].start + 3
+        peak = [max(float(np.linalg.norm(o[force[0]:force[1]])) for o, _, _ in run) for run in (script, latch)]
+        assert peak[1] <= peak[0] + 1e-9  # it stops pressing sooner, so it presses no harder
+    finally:
+        env.close()
+
+
+def test_make_teacher_knows_the_package_scripts_and_refuses_what_it_does_not_know():
+    button, knob = gymnasium.make("ButtonPress-v0"), gymnasium.make("KnobTurn-v0")
+    try:
+        assert type(teachers.make_teacher("moving-goal", button)).__name__ == "MovingGoalPolicy"
+        assert teachers.make_teacher("moving-goal-latch", button).phase == 0
+        with pytest.raises(ValueError, match="ButtonPress-v0 only"):
+            teachers.make_teacher("moving-goal-latch", knob)
+        with pytest.raises(ValueError, match="moving-goal-latch"):
+            teachers.make_teacher("no-such-teacher", button)
+    finally:
+        button.close()
+        knob.close()
+
+
+def test_the_warm_start_labels_with_the_configured_teacher(tmp_path):
+    """With ``policy: moving-goal-latch`` every labelled step equals that teacher's action on the observation."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    kwargs = {"stiffness": 400.0}
+    venv = make_vec_env("ButtonPress-v0", n_envs=1, env_kwargs=kwargs)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu", seed=0)
+    warm_start.warm_start(model, venv, "ButtonPress-v0", kwargs,
+                          {"policy": "moving-goal-latch", "episodes": 1, "epochs": 1, "noise": 0.0}, seed=0,
+                          out=tmp_path)
+    data = np.load(tmp_path / warm_start.DEMOS_FILE)
+    env = gymnasium.make("ButtonPress-v0", **kwargs)
+    try:
+        steps, _ = _labelled(env, teachers.make_teacher("moving-goal-latch", env), warm_start.DEMO_SEED_BASE)
+    finally:
+        env.close()
+        venv.close()
+    np.testing.assert_array_equal(data["obs"], np.array([o for o, _, _ in steps]))
+    np.testing.assert_array_equal(data["actions"], np.clip(np.array([a for _, a, _ in steps]), -1.0, 1.0))
+    assert np.any(data["obs"][:, BUTTON_OBS["pressed"]] > 0.5)
