@@ -36,7 +36,38 @@ class LatchRetractMovingGoal(MovingGoalPolicy):
         return super().act(obs, info)
 
 
-TEACHERS = {LatchRetractMovingGoal.name: LatchRetractMovingGoal}
+class MarkovMovingGoal(LatchRetractMovingGoal):
+    """``moving-goal-latch`` with a press whose raises of lambda are a function of the observation too.
+
+    The script raises lambda by ``lambda_step`` once the hand has been slower than ``slow_speed`` for
+    ``settle_steps`` steps in a row (a count the network does not observe). Here the goal's lead along the axis
+    past the hand's point on it -- lambda, which the observation holds as the goal's offset from the hand --
+    grows by ``lambda_step / settle_steps`` on every step the hand is slower than ``slow_speed`` and is held
+    otherwise (never below ``lambda_start``): the same mean rate of raises while the hand is still, with no
+    count. The force and torque limits end the press as in the script; the latch ends it as in
+    ``moving-goal-latch``; approach and retract are the script's."""
+
+    name = "moving-goal-markov"
+
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        if self.phase != 2 or obs[BUTTON_OBS["pressed"]] > 0.5:
+            return super().act(obs, info)
+        from impedance_gym.policies.button import ButtonObservation
+
+        ob = ButtonObservation(obs)
+        s = float((ob.hand_pos - ob.button_top) @ ob.axis)
+        on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
+        lead = float((ob.goal_pos - on_axis) @ ob.axis)
+        ratio = float(info.get("max_torque_ratio", 0.0)) if info else 0.0
+        if float(ob.force @ ob.axis) > self.force_limit or ratio >= self.torque_ratio_limit:
+            self.phase = 3
+            return super().act(obs, info)
+        slow = float(np.linalg.norm(ob.hand_vel)) < self.slow_speed
+        lam = max(self.lambda_start, lead + (self.lambda_step / self.settle_steps if slow else 0.0))
+        return self.action_towards(ob, on_axis + lam * ob.axis, self.rot)
+
+
+TEACHERS = {LatchRetractMovingGoal.name: LatchRetractMovingGoal, MarkovMovingGoal.name: MarkovMovingGoal}
 
 
 def make_teacher(name: str, env):

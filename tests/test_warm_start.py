@@ -23,6 +23,7 @@ import impedance_gym  # noqa: E402, F401
 from impedance_gym.evaluation.episodes import run_episode  # noqa: E402
 from impedance_gym.observations import OBS  # noqa: E402
 from impedance_gym.policies import make_policy  # noqa: E402
+from impedance_gym.policies.button import ButtonObservation  # noqa: E402
 from impedance_gym.tasks.button import BUTTON_OBS  # noqa: E402
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
@@ -914,3 +915,43 @@ def test_the_warm_start_labels_with_the_configured_teacher(tmp_path):
     np.testing.assert_array_equal(data["obs"], np.array([o for o, _, _ in steps]))
     np.testing.assert_array_equal(data["actions"], np.clip(np.array([a for _, a, _ in steps]), -1.0, 1.0))
     assert np.any(data["obs"][:, BUTTON_OBS["pressed"]] > 0.5)
+
+
+@pytest.mark.parametrize("stiffness, travel", [(100.0, 0.01), (1600.0, 0.005)])
+def test_the_markov_teacher_presses_on_what_it_observes(stiffness, travel):
+    """``moving-goal-markov``: every press action is a function of the observation (and the robot's torque ratio):
+    a copy in the press phase whose script counters (lambda, slow steps, rest advance) hold nonsense acts alike
+    step for step. It presses and releases the button, no harder than the thesis's script, its goal's lead past
+    the hand growing as far as the button's static balance asks."""
+    env = gymnasium.make("ButtonPress-v0", stiffness=stiffness, travel=travel)
+    try:
+        teacher = teachers.make_teacher("moving-goal-markov", env)
+        obs, info = env.reset(seed=7)
+        teacher.reset()
+        pressing, leads = 0, []
+        while True:
+            before = teacher.phase
+            action = teacher(obs, info)
+            if before == 2 and teacher.phase == 2:
+                copy = teachers.make_teacher("moving-goal-markov", env)
+                copy.phase, copy.rot, copy.pre_press = 2, teacher.rot, teacher.pre_press
+                copy.lam, copy.slow_steps, copy.rest_advance = 1.0, 99, -1.0
+                np.testing.assert_array_equal(copy.act(obs, info), action)
+                pressing += 1
+                ob = ButtonObservation(obs)
+                hand = float((ob.hand_pos - ob.button_top) @ ob.axis)
+                leads.append(float((ob.goal_pos - ob.button_top) @ ob.axis) - hand)
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        assert pressing > 20 and info["is_success"]
+        # the static balance K_P * lead = k * depth: a stiff button needs a lead far past the first 5 mm
+        need = stiffness * 0.9 * travel / 150.0  # K_P = 150 N/m (the env's default translational stiffness)
+        assert max(leads) >= min(need, 0.02) and (stiffness < 1000 or max(leads) >= need)
+        script, _ = _labelled(env, make_policy("moving-goal", env), 7)
+        markov, _ = _labelled(env, teachers.make_teacher("moving-goal-markov", env), 7)
+        force = slice(OBS["wrench"].start, OBS["wrench"].start + 3)
+        peak = [max(np.linalg.norm(o[force]) for o, _, _ in run) for run in (script, markov)]
+        assert peak[1] <= peak[0]
+    finally:
+        env.close()
