@@ -53,6 +53,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "markov": "the warm start's teacher moving-goal-markov (the latch teacher, lambda raised on every still step) "
               "instead of moving-goal: ten seeds, stopping rule",
     "markovps": "markov with press_speed_cost (0.018 m/s, scale 0.01, weight 2): ten seeds, stopping rule",
+    "markovpstc6": "markovps with torque_cost scale 0.3, weight 6 (tcweight6's) instead of 0.1, 2: ten seeds, "
+                   "stopping rule",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
     "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "
