@@ -3,11 +3,13 @@
 The warm start clones a memoryless network onto a teacher's actions, so every decision the teacher takes must be
 one the network's observation can show. The thesis's moving-goal script (``moving-goal``) retracts from the button
 when it *senses* the end of the travel -- a raise of lambda that the hand no longer follows, counted over 6 slow
-steps -- which its observation does not hold: on the button at 100-1600 N/m, about half of the steps after the
-button has latched (``OBS["pressed"]`` 1) are still labelled "press on" and the other half "retract", from the same
-kind of observation (``baselines/README.md``, *Issue 9's targets*). ``moving-goal-latch`` is that script with one
-change: it retracts on the first observation in which the latch reads 1 -- the latch the reward and success depend
-on, which the observation holds to keep the MDP Markov -- so that its retract is a function of what the network sees.
+steps -- which its observation does not hold: on the button at 100-1600 N/m, 42-63 % of the steps after the button
+has latched (``OBS["pressed"]`` 1) are still labelled "press on" and the rest "retract", from the same kind of
+observation (``baselines/README.md``, *Issue 9's targets*). ``moving-goal-latch`` is that script with one change: it
+retracts on the first observation in which the latch reads 1 -- the latch the reward and success depend on, which
+the observation holds to keep the MDP Markov -- so that its retract is a function of what the network sees.
+``moving-goal-markov`` also raises lambda on every still step instead of after a count of them, so that its press
+is one too; its clones press the stiff buttons that the script's clones stall on.
 
 A teacher only labels demonstrations; every evaluation compares with the package's ``moving-goal`` on the plain env.
 """
@@ -16,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from impedance_gym.policies.button import MovingGoalPolicy
+from impedance_gym.policies.button import ButtonObservation, MovingGoalPolicy
 from impedance_gym.tasks.button import BUTTON_OBS, ButtonPressTask
 
 
@@ -44,16 +46,15 @@ class MarkovMovingGoal(LatchRetractMovingGoal):
     past the hand's point on it -- lambda, which the observation holds as the goal's offset from the hand --
     grows by ``lambda_step / settle_steps`` on every step the hand is slower than ``slow_speed`` and is held
     otherwise (never below ``lambda_start``): the same mean rate of raises while the hand is still, with no
-    count. The force and torque limits end the press as in the script; the latch ends it as in
-    ``moving-goal-latch``; approach and retract are the script's."""
+    count. The script's force limit and torque limit end the press (both checked on every press step, where the
+    script checks the torque before a raise); the latch ends it as in ``moving-goal-latch``; approach and
+    retract are the script's."""
 
     name = "moving-goal-markov"
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         if self.phase != 2 or obs[BUTTON_OBS["pressed"]] > 0.5:
             return super().act(obs, info)
-        from impedance_gym.policies.button import ButtonObservation
-
         ob = ButtonObservation(obs)
         s = float((ob.hand_pos - ob.button_top) @ ob.axis)
         on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
