@@ -955,3 +955,17 @@ def test_the_markov_teacher_presses_on_what_it_observes(stiffness, travel):
         assert peak[1] <= peak[0]
     finally:
         env.close()
+
+
+def test_compare_teachers_counts_the_script_s_presses_after_the_latch(capsys):
+    """``compare_teachers.py``: the thesis's script still presses on some latched steps, the latch teacher never."""
+    import compare_teachers
+
+    press, retract = compare_teachers.latched_labels("moving-goal", 100.0, 0.005, 1, 4000)
+    assert press > 0 and retract > 0
+    assert compare_teachers.latched_labels("moving-goal-latch", 100.0, 0.005, 1, 4000)[0] == 0
+    compare_teachers.main(["--values", "200", "--travels", "0.005", "--episodes", "1", "--ambiguity-episodes", "1"])
+    out = capsys.readouterr().out
+    assert "moving-goal-markov: 100%" in out and "200 N/m x 5 mm" in out
+    with pytest.raises(SystemExit):
+        compare_teachers.main(["--episodes", "0"])
