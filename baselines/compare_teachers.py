@@ -48,18 +48,12 @@ def latched_labels(name: str, stiffness: float, travel: float, episodes: int, se
 
 
 def bounds(name: str, stiffness: float, travel: float, episodes: int, seed: int) -> dict:
-    import gymnasium
+    """The teacher's summary on the plain env (``evaluate_policy.evaluate_block``, as for the scripted policies)."""
+    import evaluate_policy
     from teachers import make_teacher
 
-    import impedance_gym  # noqa: F401
-    from impedance_gym.evaluation.episodes import run_episode, summarize
-
-    env = gymnasium.make("ButtonPress-v0", stiffness=stiffness, travel=travel)
-    try:
-        teacher = make_teacher(name, env)
-        return summarize([run_episode(env, teacher, seed + i) for i in range(episodes)])
-    finally:
-        env.close()
+    return evaluate_policy.evaluate_block("ButtonPress-v0", {"stiffness": stiffness, "travel": travel}, None, episodes,
+                                          seed, make_scripted=lambda env: make_teacher(name, env))
 
 
 def main(argv: list[str] | None = None) -> None:
