@@ -55,6 +55,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "markovps": "markov with press_speed_cost (0.018 m/s, scale 0.01, weight 2): ten seeds, stopping rule",
     "markovpstc6": "markovps with torque_cost scale 0.3, weight 6 (tcweight6's) instead of 0.1, 2: ten seeds, "
                    "stopping rule",
+    "markovpsd": "markovps with two DAgger rounds (dagger_rounds 2, 20 episodes each) in the warm start: ten seeds, "
+                 "stopping rule",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
     "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "
