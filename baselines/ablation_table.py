@@ -57,6 +57,8 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
                    "stopping rule",
     "markovpsd": "markovps with two DAgger rounds (dagger_rounds 2, 20 episodes each) in the warm start: ten seeds, "
                  "stopping rule",
+    "observedpsd": "markovps with the teacher moving-goal-observed (its phase read from every observation) and two "
+                   "DAgger rounds (dagger_rounds 2, 20 episodes each): ten seeds, stopping rule",
     "tcweight6": "torque_cost scale 0.3, weight 6 instead of 0.1 and 2 (committed, retrained, tested, reverted), "
                  "stopping rule at two travels",
     "tcw6release": "torque_cost scale 0.3, weight 6 and release_shaping (weight 0.5, scale 0.05 m) (committed, "

@@ -68,7 +68,51 @@ class MarkovMovingGoal(LatchRetractMovingGoal):
         return self.action_towards(ob, on_axis + lam * ob.axis, self.rot)
 
 
-TEACHERS = {LatchRetractMovingGoal.name: LatchRetractMovingGoal, MarkovMovingGoal.name: MarkovMovingGoal}
+class ObservedPhaseMovingGoal(MarkovMovingGoal):
+    """``moving-goal-markov`` whose phase, too, is read from each observation, so that it can label the steps of
+    episodes another policy drives (DAgger, ``warm_start.dagger_rounds``).
+
+    ``moving-goal-markov`` keeps two decisions as state: the approach ends once the hand has settled at the
+    pre-press pose (2 cm above the cap) and never comes back, and a force or torque limit ends the press for the rest
+    of the episode. On a network's own episodes (which do not settle where the script does, and may press harder)
+    those states label 22-41 % of the unlatched steps "retract" (0.7-1.0 % on the teacher's own demonstrations;
+    two DAgger rounds of ``markovpsd``, ``baselines/README.md``). Here, on every observation: latched -> retract to
+    the pre-press pose; the hand at most ``engage_margin`` short of the pre-press depth along the button axis and
+    within ``engage_radius`` of the axis -> press (the lead grown on still steps as in ``moving-goal-markov``, and
+    lowered by ``lambda_step`` on a step at the force or torque limit instead of giving up); else approach the
+    pre-press pose. ``phase`` is 1, 2 or 3 after every call, as the scripts'."""
+
+    name = "moving-goal-observed"
+    engage_margin = 0.002  # m short of the pre-press depth (the script's ``near`` for its settle)
+    engage_radius = 0.004  # m off the button axis (the cap's radius is 5 mm)
+
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        ob = ButtonObservation(obs)
+        rot = ob.pressing_rotation()
+        pre_press = ob.button_top - self.approach_offset * ob.axis
+        s = float((ob.hand_pos - ob.button_top) @ ob.axis)
+        on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
+        off_axis = float(np.linalg.norm(ob.hand_pos - on_axis))
+        if obs[BUTTON_OBS["pressed"]] > 0.5:
+            self.phase = 3
+        elif s >= -(self.approach_offset + self.engage_margin) and off_axis <= self.engage_radius:
+            self.phase = 2
+        else:
+            self.phase = 1
+        if self.phase != 2:
+            return self.action_towards(ob, pre_press, rot)
+        lead = float((ob.goal_pos - on_axis) @ ob.axis)
+        ratio = float(info.get("max_torque_ratio", 0.0)) if info else 0.0
+        if float(ob.force @ ob.axis) > self.force_limit or ratio >= self.torque_ratio_limit:
+            lam = max(0.0, lead - self.lambda_step)  # back off for this step; press again once below the limits
+        else:
+            slow = float(np.linalg.norm(ob.hand_vel)) < self.slow_speed
+            lam = max(self.lambda_start, lead + (self.lambda_step / self.settle_steps if slow else 0.0))
+        return self.action_towards(ob, on_axis + lam * ob.axis, rot)
+
+
+TEACHERS = {LatchRetractMovingGoal.name: LatchRetractMovingGoal, MarkovMovingGoal.name: MarkovMovingGoal,
+            ObservedPhaseMovingGoal.name: ObservedPhaseMovingGoal}
 
 
 def make_teacher(name: str, env):
