@@ -957,6 +957,70 @@ def test_the_markov_teacher_presses_on_what_it_observes(stiffness, travel):
         env.close()
 
 
+@pytest.mark.parametrize("stiffness, travel", [(100.0, 0.01), (1600.0, 0.005)])
+def test_the_observed_teacher_labels_a_driven_episode_from_each_observation_alone(stiffness, travel):
+    """``moving-goal-observed`` has no episode state: on an episode another policy drives (the thesis's script, as
+    a DAgger round's network would), a fresh copy acts exactly as the running teacher at every step, and its phase
+    is "retract" exactly when the latch reads 1; on its own episodes it presses and lets go, no harder than the
+    script."""
+    env = gymnasium.make("ButtonPress-v0", stiffness=stiffness, travel=travel)
+    try:
+        observed, driver = teachers.make_teacher("moving-goal-observed", env), make_policy("moving-goal", env)
+        obs, info = env.reset(seed=11)
+        latched_steps = 0
+        while True:
+            label = observed(obs, info)
+            np.testing.assert_array_equal(teachers.make_teacher("moving-goal-observed", env)(obs, info), label)
+            latched = obs[BUTTON_OBS["pressed"]] > 0.5
+            latched_steps += latched
+            assert (observed.phase == 3) == latched
+            obs, _, terminated, truncated, info = env.step(driver(obs, info))
+            if terminated or truncated:
+                break
+        assert latched_steps > 0
+        own, own_info = _labelled(env, teachers.make_teacher("moving-goal-observed", env), 7)
+        script, _ = _labelled(env, make_policy("moving-goal", env), 7)
+        assert own_info["is_success"]
+        force = slice(OBS["wrench"].start, OBS["wrench"].start + 3)
+        peak = [max(np.linalg.norm(o[force]) for o, _, _ in run) for run in (script, own)]
+        assert peak[1] <= peak[0]
+    finally:
+        env.close()
+
+
+def test_the_observed_teacher_backs_off_at_a_limit_and_presses_again_below_it():
+    """At the torque limit the label moves the goal to a lead ``lambda_step`` shorter than the observed one, for that
+    step only (the script gives up for the episode); on the same observation below the limit the lead is kept (the
+    hand is moving; never below ``lambda_start``) and the press goes on."""
+    env = gymnasium.make("ButtonPress-v0", stiffness=400.0)
+    try:
+        teacher = teachers.make_teacher("moving-goal-observed", env)
+        obs, info = env.reset(seed=3)
+        while True:  # drive the teacher into its press, some way into the travel, the hand moving
+            action = teacher(obs, info)
+            ob = ButtonObservation(obs)
+            if (teacher.phase == 2 and obs[BUTTON_OBS["button_travel"]] > 0.001
+                    and np.linalg.norm(ob.hand_vel) >= teacher.slow_speed):
+                break
+            obs, _, terminated, truncated, info = env.step(action)
+            assert not (terminated or truncated)
+        s = float((ob.hand_pos - ob.button_top) @ ob.axis)
+        on_axis = ob.button_top + s * ob.axis
+        lead = float((ob.goal_pos - on_axis) @ ob.axis)
+        rot = ob.pressing_rotation()
+        assert lead > teacher.lambda_step
+        at_limit = teacher(obs, {**info, "max_torque_ratio": teacher.torque_ratio_limit})
+        assert teacher.phase == 2
+        want = teacher.action_towards(ob, on_axis + (lead - teacher.lambda_step) * ob.axis, rot)
+        np.testing.assert_allclose(at_limit, want, rtol=0, atol=1e-12)
+        below = teacher(obs, {**info, "max_torque_ratio": 0.0})
+        kept = on_axis + max(teacher.lambda_start, lead) * ob.axis
+        np.testing.assert_allclose(below, teacher.action_towards(ob, kept, rot), rtol=0, atol=1e-12)
+        assert teacher.phase == 2 and not np.allclose(at_limit, below)
+    finally:
+        env.close()
+
+
 def test_compare_teachers_counts_the_script_s_presses_after_the_latch(capsys):
     """``compare_teachers.py``: the thesis's script still presses on some latched steps, the latch teacher never."""
     import compare_teachers
@@ -964,6 +1028,17 @@ def test_compare_teachers_counts_the_script_s_presses_after_the_latch(capsys):
     press, retract = compare_teachers.latched_labels("moving-goal", 100.0, 0.005, 1, 4000)
     assert press > 0 and retract > 0
     assert compare_teachers.latched_labels("moving-goal-latch", 100.0, 0.005, 1, 4000)[0] == 0
+    # a driver that presses without settling 2 cm above the cap, as a network does: the stateful teachers stay in
+    # their approach and label the press "go back up", the observed-phase teacher never before the latch
+    env = gymnasium.make("ButtonPress-v0", stiffness=400.0, travel=0.0075)
+    try:
+        lead = teachers.make_teacher("moving-goal-observed", env)
+        driven = {n: compare_teachers.driven_labels(n, lambda o: lead(o, None), 400.0, 0.0075, 1, 7000)
+                  for n in ("moving-goal-observed", "moving-goal-markov")}
+    finally:
+        env.close()
+    assert driven["moving-goal-observed"][0] == 0 < driven["moving-goal-observed"][1]
+    assert driven["moving-goal-markov"][0] > 0.3 * driven["moving-goal-markov"][1]
     compare_teachers.main(["--values", "200", "--travels", "0.005", "--episodes", "1", "--ambiguity-episodes", "1"])
     out = capsys.readouterr().out
     assert "moving-goal-markov: 100%" in out and "200 N/m x 5 mm" in out
