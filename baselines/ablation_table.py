@@ -17,7 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # summarize_runs sits beside this script
 
-VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPress-v0_goal_delta.json)
+VARIANTS = {  # variant -> what differs from the recipe it was tried on: the final recipe (configs/), except the
+    # button's rows from torque2 to markovpsd, tried on the previous matrix's recipe (its models: scriptteacher)
     "torque2": "force 1, torque 2, gamma 0.99, travel 5 mm only",
     "torque10": "force 1, torque 10, gamma 0.99, travel 5 mm only",
     "gamma995": "force 1, torque 10, gamma 0.995, travel 5 mm only",
@@ -33,9 +34,12 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
     "force3_torque3": "step costs, force_penalty 3 and torque_penalty 3 (else the previous recipe), stopping rule",
     "bcanchor": "bc_anchor on top of the previous recipe (BC steps before every PPO update), stopping rule",
     "peak10": "peak costs with torque_penalty 10 instead of 30 (the first pilot), stopping rule",
-    "torquecost95": "the final recipe, trained before the matrix (pilot: seeds 2, 4; then fresh seeds 10-13), "
-                    "stopping rule",
-    "peak30": "no torque_cost wrapper (the previous matrix's peak-cost recipe: force 10, torque 30), stopping rule",
+    "scriptteacher": "the previous matrix's recipe (the warm start cloning the thesis's moving-goal script, no DAgger, "
+                     "no press_speed_cost): its ten reported models, stopping rule",
+    "torquecost95": "the previous matrix's recipe, trained before that matrix (pilot: seeds 2, 4; then fresh seeds "
+                    "10-13), stopping rule",
+    "peak30": "no torque_cost wrapper (the peak-cost recipe before the torque-cost one: force 10, torque 30), "
+              "stopping rule",
     "onetravel": "the stopping rule validating at the default 5 mm travel only (before the two-travel rule): the "
                  "seeds whose choice it changed",
     "freshseeds": "none: fresh seeds 14-17, trained, validated (two travels) and tested after the rule change",
@@ -89,8 +93,9 @@ VARIANTS = {  # variant -> what differs from the final recipe (configs/ButtonPre
 from summarize_runs import DEFAULT_TARGET_SUCCESS, TARGET_SUCCESS, verdict  # noqa: E402
 
 FINAL = {  # the reported models: the checkpoint each run's validation stopping rule chose (validate_checkpoints.py)
-    "ButtonPress-v0": "the final recipe (peak costs: force 10, torque 30; torque_cost above 0.95; gamma 0.995, "
-                      "travels 5/7.5/10 mm), stopping rule validated at travels 5 and 10 mm, 40 episodes",
+    "ButtonPress-v0": "the final recipe (the teacher moving-goal-observed with two DAgger rounds; peak costs: force "
+                      "10, torque 30; torque_cost above 0.95; press_speed_cost above 0.018 m/s; gamma 0.995, travels "
+                      "5/7.5/10 mm), stopping rule validated at travels 5 and 10 mm, 40 episodes",
     "KnobTurn-v0": "the final recipe (force_cost weight 2 above 0.5 N, scale 1 N), stopping rule",
     "DoorOpen-v0": "the final recipe (torque_penalty 2), stopping rule"}
 
@@ -105,7 +110,10 @@ def main(argv: list[str] | None = None) -> str:
     held = pd.read_csv(root / "held_out.csv")
     text = ("Cells: success / mean peak contact force (N) / max torque ratio over the held-out episodes (20 for the "
             "button, 10 for knob and door; seeds 1000...); a failed bound in **bold**. Every variant: the warm "
-            "start, then PPO to 0.4 M env steps.\n")
+            "start, then PPO to 0.4 M env steps. Each variant says what differs from the recipe it was tried on: "
+            "the final recipe, except the button's rows from torque2 to markovpsd, which were tried on the previous "
+            "matrix's recipe (the thesis script's warm start, no DAgger, no press_speed_cost; its models are the "
+            "rows scriptteacher).\n")
     for env_id in sorted({re.match(r"(.+?)_goal_delta_", f.name).group(1)
                           for f in (root / "ablation").glob("*_goal_delta_*_s*.csv")}):
         text += f"\n**{env_id}**\n\n" + _table(held, root, env_id) + "\n"
