@@ -9,7 +9,9 @@ observation (``baselines/README.md``, *Issue 9's targets*). ``moving-goal-latch`
 retracts on the first observation in which the latch reads 1 -- the latch the reward and success depend on, which
 the observation holds to keep the MDP Markov -- so that its retract is a function of what the network sees.
 ``moving-goal-markov`` also raises lambda on every still step instead of after a count of them, so that its press
-is one too; its clones press the stiff buttons that the script's clones stall on.
+is one too; its clones press the stiff buttons that the script's clones stall on. ``moving-goal-observed`` reads
+its phase from each observation too (it keeps no episode state), so that it can label the steps of episodes the
+network drives (DAgger): the button's configs use it.
 
 A teacher only labels demonstrations; every evaluation compares with the package's ``moving-goal`` on the plain env.
 """
@@ -80,7 +82,8 @@ class ObservedPhaseMovingGoal(MarkovMovingGoal):
     the pre-press pose; the hand at most ``engage_margin`` short of the pre-press depth along the button axis and
     within ``engage_radius`` of the axis -> press (the lead grown on still steps as in ``moving-goal-markov``, and
     lowered by ``lambda_step`` on a step at the force or torque limit instead of giving up); else approach the
-    pre-press pose. ``phase`` is 1, 2 or 3 after every call, as the scripts'."""
+    pre-press pose. ``phase`` is 1, 2 or 3 after every call, as the scripts'. Besides the observation it reads one
+    thing, as the scripts do: the step's torque ratio in ``info`` (the torque limit), which DAgger's rollouts pass."""
 
     name = "moving-goal-observed"
     engage_margin = 0.002  # m short of the pre-press depth (the script's ``near`` for its settle)
