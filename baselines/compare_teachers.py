@@ -69,6 +69,8 @@ def driven_labels(name: str, driver, stiffness: float, travel: float, episodes: 
     try:
         teacher = make_teacher(name, env)
         for i in range(episodes):
+            if hasattr(driver, "reset"):  # a ModelPolicy's observation memory, per episode
+                driver.reset()
             run = warm_start.rollout(env, teacher, seed + i, learner=driver)
             free = run["obs"][:, BUTTON_OBS["pressed"]] < 0.5
             retract += int(np.sum(free & (run["actions"][:, 2] > RETRACT_Z)))
@@ -79,13 +81,15 @@ def driven_labels(name: str, driver, stiffness: float, travel: float, episodes: 
 
 
 def model_driver(model: str):
-    """A committed model as a deterministic driver ``obs -> action`` (its VecNormalize statistics applied).
-    Loading a model or .pkl file runs code from it: trusted files only."""
-    from evaluate_policy import observation_normalizer
+    """A committed model as a deterministic driver ``obs -> action``: ``evaluate_policy.ModelPolicy`` (its
+    VecNormalize statistics and observation memory applied, as in every evaluation). Loading a model or .pkl file
+    runs code from it: trusted files only (``evaluate_policy.TRUST_WARNING``, printed here)."""
+    from evaluate_policy import TRUST_WARNING, ModelPolicy, model_run_config, observation_normalizer
     from stable_baselines3 import PPO
 
-    network, normalize = PPO.load(model, device="cpu"), observation_normalizer(model)
-    return lambda obs: network.predict(normalize(obs), deterministic=True)[0]
+    print(f"loading {model}. {TRUST_WARNING}", file=sys.stderr)
+    return ModelPolicy(PPO.load(model, device="cpu"), observation_normalizer(model),
+                       stall_clock=model_run_config(model).get("stall_clock"))
 
 
 def bounds(name: str, stiffness: float, travel: float, episodes: int, seed: int) -> dict:

@@ -58,16 +58,29 @@ class MarkovMovingGoal(LatchRetractMovingGoal):
         if self.phase != 2 or obs[BUTTON_OBS["pressed"]] > 0.5:
             return super().act(obs, info)
         ob = ButtonObservation(obs)
+        _, on_axis = self.on_axis(ob)
+        _, lam = self.press_lead(ob, on_axis, info)
+        if lam is None:
+            self.phase = 3
+            return super().act(obs, info)
+        return self.action_towards(ob, on_axis + lam * ob.axis, self.rot)
+
+    @staticmethod
+    def on_axis(ob) -> tuple[float, np.ndarray]:
+        """(s, x_ep): the hand's advance along the button axis from the cap top (m) and its point on the axis."""
         s = float((ob.hand_pos - ob.button_top) @ ob.axis)
-        on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
+        return s, ob.button_top + s * ob.axis
+
+    def press_lead(self, ob, on_axis: np.ndarray, info: dict | None) -> tuple[float, float | None]:
+        """(the observed lead of the goal past ``on_axis`` along the axis, the press's next lead): grown by
+        ``lambda_step / settle_steps`` on a still step, held otherwise, never below ``lambda_start``; None at the
+        force or torque limit."""
         lead = float((ob.goal_pos - on_axis) @ ob.axis)
         ratio = float(info.get("max_torque_ratio", 0.0)) if info else 0.0
         if float(ob.force @ ob.axis) > self.force_limit or ratio >= self.torque_ratio_limit:
-            self.phase = 3
-            return super().act(obs, info)
+            return lead, None
         slow = float(np.linalg.norm(ob.hand_vel)) < self.slow_speed
-        lam = max(self.lambda_start, lead + (self.lambda_step / self.settle_steps if slow else 0.0))
-        return self.action_towards(ob, on_axis + lam * ob.axis, self.rot)
+        return lead, max(self.lambda_start, lead + (self.lambda_step / self.settle_steps if slow else 0.0))
 
 
 class ObservedPhaseMovingGoal(MarkovMovingGoal):
@@ -93,8 +106,7 @@ class ObservedPhaseMovingGoal(MarkovMovingGoal):
         ob = ButtonObservation(obs)
         rot = ob.pressing_rotation()
         pre_press = ob.button_top - self.approach_offset * ob.axis
-        s = float((ob.hand_pos - ob.button_top) @ ob.axis)
-        on_axis = ob.button_top + s * ob.axis  # x_ep: the hand's point on the button axis
+        s, on_axis = self.on_axis(ob)
         off_axis = float(np.linalg.norm(ob.hand_pos - on_axis))
         if obs[BUTTON_OBS["pressed"]] > 0.5:
             self.phase = 3
@@ -104,13 +116,9 @@ class ObservedPhaseMovingGoal(MarkovMovingGoal):
             self.phase = 1
         if self.phase != 2:
             return self.action_towards(ob, pre_press, rot)
-        lead = float((ob.goal_pos - on_axis) @ ob.axis)
-        ratio = float(info.get("max_torque_ratio", 0.0)) if info else 0.0
-        if float(ob.force @ ob.axis) > self.force_limit or ratio >= self.torque_ratio_limit:
-            lam = max(0.0, lead - self.lambda_step)  # back off for this step; press again once below the limits
-        else:
-            slow = float(np.linalg.norm(ob.hand_vel)) < self.slow_speed
-            lam = max(self.lambda_start, lead + (self.lambda_step / self.settle_steps if slow else 0.0))
+        lead, lam = self.press_lead(ob, on_axis, info)
+        if lam is None:  # at a limit: back off for this step; press again once below the limits
+            lam = max(0.0, lead - self.lambda_step)
         return self.action_towards(ob, on_axis + lam * ob.axis, rot)
 
 

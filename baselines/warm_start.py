@@ -4,8 +4,9 @@ Training-time only: the demonstrations come from the *training* env (the same kw
 stiffness range, its reward; a config's ``warm_start.env_kwargs`` can widen them for the demonstrations alone,
 e.g. stiffer doors than PPO trains on, so that the clone sees states PPO's range never reaches), labelled by a
 scripted policy of the package (``moving-goal`` for the button, the grasping scripts for knob and door) or a
-teacher of ``baselines/teachers.py`` (``moving-goal-latch``, ``moving-goal-markov``: the button's script
-retracting on the latch, and raising lambda on every still step), which
+teacher of ``baselines/teachers.py`` (``moving-goal-latch``, ``moving-goal-markov``, ``moving-goal-observed``:
+the button's script retracting on the latch, raising lambda on every still step, and reading its phase from every
+observation, the one the button's configs use with DAgger), which
 reads only the observation and the robot's own
 ``info["max_torque_ratio"]``, never a hidden property. Nothing here changes the env that
 ``evaluate_policy.py`` evaluates (the plain registered id).
